@@ -21,6 +21,7 @@ def test_tuning_improves_on_the_paper_values_and_writes_a_preset(tmp_path, contr
     presets = load_controller_presets(out)
     (name, entry), = presets.items()
     assert "vadlab tune-" in entry["provenance"] and "--seed 1001" in entry["provenance"]
+    assert "--max-evaluations 8 " in entry["provenance"]  # the command reproduces the run
     assert "speed total variation" in entry["provenance"]
     ctrl = make_controller("pid" if controller == "pid" else "mfac_cfdl", dt=0.005,
                            **{k: v for k, v in entry.items() if k not in ("kind", "provenance")})

@@ -203,8 +203,10 @@ def fig4_trace(trace: pd.DataFrame, trace_info: Mapping | None = None):
     if onset is not None and np.isfinite(float(onset)):
         for ax in (ax_p, ax_s):
             ax.axvline(float(onset), color="0.35", linestyle=":", lw=1.0)
+        # above the frame: inside it the traces run through the label
         ax_p.annotate("scenario onset", xy=(float(onset), 1.0), xycoords=("data", "axes fraction"),
-                      xytext=(3, -12), textcoords="offset points", fontsize=8, color="0.35")
+                      xytext=(0, 2), textcoords="offset points", fontsize=8, color="0.35",
+                      ha="center", va="bottom", annotation_clip=False)
     ax_p.set_ylabel("Measured LVEDP (mmHg)")
     ax_s.set_ylabel("Pump speed (rpm)")
     ax_s.set_xlabel("Time (s)")

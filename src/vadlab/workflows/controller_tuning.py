@@ -183,8 +183,8 @@ def tune_controller(controller: str, patients: int = 2, scenario: str = "all",
     result = {**best_values, "training": best_cost, "paper_values": dict(spec["paper"]),
               "paper_training": paper_cost, "training_runs": len(training.runs),
               "scenarios": scenarios, "patients_per_scenario": patients, "seed": seed,
-              "speed_weight": speed_weight, "preset": training.config.preset,
-              "cohort": training.config.cohort,
+              "speed_weight": speed_weight, "max_evaluations": max_evaluations,
+              "preset": training.config.preset, "cohort": training.config.cohort,
               "protocol": training.protocol.as_dict(),
               "log10_bounds": {n: list(b) for n, b in zip(names, bounds)},
               "bound_extensions": extensions,
@@ -254,7 +254,9 @@ def write_tuned(path, controller: str, result: dict) -> Path:
     scen = result["scenarios"]
     cmd = (f"vadlab {spec['command']} --patients {result['patients_per_scenario']} --scenario "
            f"{'all' if len(scen) == 6 else ','.join(scen)} --seed {result['seed']} "
-           f"--speed-weight {result['speed_weight']:g} --out {path.name}")
+           f"--speed-weight {result['speed_weight']:g} --max-evaluations "
+           f"{result.get('max_evaluations', 80)} --update {result['protocol'].get('update')} "
+           f"--out {path.name}")
     tr, pp = result["training"], result["paper_training"]
     entry = {
         "kind": spec["fixed"]["kind"],
