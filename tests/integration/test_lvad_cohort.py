@@ -1,19 +1,25 @@
 """The accepted cohort, the calibration objective and the robustness analysis (issue #9)."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from vadlab.cli import main
-from vadlab.cohort.patients import InclusionRule, PatientParameterSets, make_patient
+from vadlab.cohort.patients import InclusionRule, PatientParameterSets
 from vadlab.experiments.cohort import cohort_patient, start_indices
 from vadlab.experiments.noise import sensor_noise
 from vadlab.model.parameters import ParameterSet
 from vadlab.scenarios.protocol import Protocol
 from vadlab.workflows.calibrate import CalibrationSettings, Targets, loss
-from vadlab.workflows.robustness import VARIANTS, robustness_table, variant_configs
+from vadlab.workflows.robustness import (
+    VARIANTS,
+    describe_change,
+    robustness_table,
+    variant_configs,
+)
 from vadlab.workflows.study.config import StudyConfig
 
 PROTOCOL = Protocol(duration_s=160.0, scenario_onset_s=130.0)
@@ -93,6 +99,21 @@ def test_variants_switch_one_assumption_each():
         variant_configs(base, ["nope"])
 
 
+def test_a_switched_reading_is_described_by_the_value_it_ran_with():
+    base = StudyConfig(patients=2)
+    configs = variant_configs(base)
+    assert describe_change("run-length", base, configs["run-length"]) == \
+        "runs of 300 s instead of 250 s"
+    assert describe_change("cohort", base, configs["cohort"]) == \
+        "the literal cohort instead of the accepted one"
+    assert "'instant' instead of 'rotor'" in describe_change("pump-dynamics", base,
+                                                             configs["pump-dynamics"])
+    # from a 300 s base the run-length variant is the 250 s reading, and says so
+    long = replace(base, protocol=replace(base.protocol, duration_s=300.0))
+    assert describe_change("run-length", long, variant_configs(long)["run-length"]) == \
+        "runs of 250 s instead of 300 s"
+
+
 def test_robustness_table_has_a_row_per_scenario_and_variant():
     rows = []
     rng = np.random.default_rng(0)
@@ -103,8 +124,10 @@ def test_robustness_table_has_a_row_per_scenario_and_variant():
                              "sae_mmHg": 1000.0 + shift + rng.random(), "status": "ok",
                              "congestion_events": 0, "suction_events": 0})
     res = pd.DataFrame(rows)
-    table = robustness_table({"default": res, "noise-1": res})
+    table = robustness_table({"default": res, "noise-1": res}, {"noise-1": "noise, as run"})
     assert len(table) == 2 * 3
+    assert set(table[table.variant == "noise-1"]["change"]) == {"noise, as run"}
+    assert set(table[table.variant == "default"]["change"]) == {VARIANTS["default"][0]}
     assert set(table["variant"]) == {"default", "noise-1"}
     assert (table[table.scenario == "all"]["better"] == "mfac").all()
     assert {"p_signed_rank", "p_rank_sum", "mfac_suction_events"} <= set(table.columns)

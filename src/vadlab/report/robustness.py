@@ -10,7 +10,7 @@ import jinja2
 import pandas as pd
 
 from vadlab._version import __version__
-from vadlab.workflows.robustness import VARIANTS, verdict_changes
+from vadlab.workflows.robustness import verdict_changes
 
 _PAGE = jinja2.Template("""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>vadlab robustness</title>
@@ -22,6 +22,7 @@ th { background: #f3f3f3; }
 td.mfac { background: #fde2e2; } td.pid { background: #dde8fb; } td.none { background: #f6f6f6; }
 td.left, th.left { text-align: left; }
 .small { font-size: 0.85em; color: #555; }
+.num { white-space: nowrap; }
 </style></head><body>
 <h1>How robust is the verdict? MFAC vs PID, one assumption at a time</h1>
 <p>Each row is the full study (the same patients) with one unstated assumption of the paper
@@ -35,7 +36,7 @@ difference in rpa-increase and rsa-decrease.</p>
 {% for s in scenarios %}<th>{{ s }}</th>{% endfor %}</tr>
 {% for v in variants %}<tr><td class="left"><b>{{ v }}</b></td><td class="left small">{{ changes[v] }}</td>
 {% for s in scenarios %}{% set c = cells[(v, s)] %}<td class="{{ c.cls }}">{{ c.better }}<br>
-<span class="small">p = {{ c.p }}<br>{{ c.means }}</span></td>{% endfor %}</tr>
+<span class="small">p = {{ c.p }}<br><span class="num">{{ c.means }}</span></span></td>{% endfor %}</tr>
 {% endfor %}</table>
 <h2>On which reading does the verdict depend?</h2>
 <table><tr><th class="left">scenario</th><th>default verdict</th><th class="left">changes under</th></tr>
@@ -81,7 +82,7 @@ def write_robustness_page(table: pd.DataFrame, path, command: str = "") -> Path:
                        "ps": f"{row['pid_suction_runs']} / {row['pid_suction_events']}",
                        "failed": row["failed_runs"]})
     html = _PAGE.render(scenarios=scenarios, variants=variants, cells=cells,
-                        changes={v: VARIANTS[v][0] for v in variants},
+                        changes=dict(zip(table["variant"], table["change"])),
                         flips=verdict_changes(table[table["scenario"] != "all"]).to_dict("records"),
                         events=events, version=__version__,
                         date=_dt.datetime.now().isoformat(timespec="seconds"), command=command)

@@ -67,6 +67,22 @@ VARIANTS = {
                lambda c: replace(c, cohort=_other(c.cohort, "accepted", "literal"))),
 }
 
+#: variants whose change depends on the base reading: what the row actually ran
+_CONCRETE_CHANGE = {
+    "run-length": lambda b, c: (f"runs of {c.protocol.duration_s:g} s instead of "
+                                f"{b.protocol.duration_s:g} s"),
+    "pump-dynamics": lambda b, c: (f"pump speed model {c.protocol.pump_dynamics!r} instead of "
+                                   f"{b.protocol.pump_dynamics!r}"),
+    "cohort": lambda b, c: f"the {c.cohort} cohort instead of the {b.cohort} one",
+}
+
+
+def describe_change(variant: str, base: StudyConfig, config: StudyConfig) -> str:
+    """What ``variant`` changes, in the values it ran with (``VARIANTS``' text otherwise)."""
+    concrete = _CONCRETE_CHANGE.get(variant)
+    return concrete(base, config) if concrete and variant != "default" else VARIANTS[variant][0]
+
+
 COLUMNS = ("scenario", "variant", "change", "better", "p_signed_rank", "p_rank_sum", "n",
            "mfac_sae_mean", "mfac_sae_std", "pid_sae_mean", "pid_sae_std",
            "mfac_congestion_runs", "pid_congestion_runs", "mfac_congestion_events",
@@ -92,14 +108,16 @@ def variant_configs(base: StudyConfig, variants=None) -> dict[str, StudyConfig]:
     return out
 
 
-def robustness_table(results: dict[str, pd.DataFrame]) -> pd.DataFrame:
-    """One row per scenario x variant (see the module docstring)."""
+def robustness_table(results: dict[str, pd.DataFrame],
+                     changes: dict[str, str] | None = None) -> pd.DataFrame:
+    """One row per scenario x variant (see the module docstring); ``changes`` (variant ->
+    text, :func:`describe_change`) fills the ``change`` column, ``VARIANTS``' text otherwise."""
     rows = []
     for variant, res in results.items():
         table = wilcoxon_table(res, a="mfac", b="pid")
         for rec in table.to_dict("records"):
             rec["variant"] = variant
-            rec["change"] = VARIANTS[variant][0]
+            rec["change"] = (changes or {}).get(variant, VARIANTS[variant][0])
             rows.append({c: rec.get(c) for c in COLUMNS})
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
@@ -122,7 +140,8 @@ def run_robustness(base: StudyConfig, out, variants=None, workers=None, schedule
         run = run_study(cfg, root / "variants" / variant, workers=workers,
                         scheduler=scheduler, resume=resume, progress_stream=progress_stream)
         results[variant] = run.results
-    table = robustness_table(results)
+    table = robustness_table(results, {v: describe_change(v, base, cfg)
+                                       for v, cfg in configs.items()})
     tmp = root / "robustness.csv.tmp"
     table.to_csv(tmp, index=False)
     tmp.replace(root / "robustness.csv")
@@ -144,5 +163,5 @@ def verdict_changes(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-__all__ = ["COLUMNS", "VARIANTS", "robustness_table", "run_robustness", "variant_configs",
+__all__ = ["COLUMNS", "VARIANTS", "describe_change", "robustness_table", "run_robustness", "variant_configs",
            "verdict_changes"]
