@@ -1,6 +1,8 @@
 """The cohort study: determinism across workers, resume after SIGKILL, outputs, bad input."""
 
+import base64
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -48,6 +50,15 @@ def test_outputs_and_columns(one_worker):
                                      "pid_sae_std"]
     html = (one_worker / "report.html").read_text()
     assert "data:image/png;base64," in html and "18\u202f814 ± 29\u202f346" in html
+
+
+def test_report_embeds_the_figure_files_it_wrote(one_worker):
+    # each figure is drawn once: the report's Fig. 4 and Fig. 5 are the PNG files' bytes
+    html = (one_worker / "report.html").read_text()
+    embedded = [base64.b64decode(m) for m in re.findall(r'data:image/png;base64,([^"]+)"', html)]
+    for name in ("fig4_trace.png", "fig5_sae_boxplots.png"):
+        assert (one_worker / name).read_bytes() in embedded, name
+    assert len(embedded) == 3          # plus the comparison with the paper, drawn for the page
 
 
 def test_same_seed_same_numbers_for_one_or_two_workers(one_worker, tmp_path):

@@ -35,6 +35,7 @@ __all__ = [
     "fig5_boxplots",
     "paper_comparison_figure",
     "save_figure",
+    "save_png",
     "figure_png_bytes",
 ]
 
@@ -488,10 +489,22 @@ def save_figure(fig, path: str | os.PathLike, dpi: int = DPI) -> Path:
     InputError
         If the file cannot be written.
     """
+    return save_png(figure_png_bytes(fig, dpi=dpi), path)
+
+
+def save_png(data: bytes, path: str | os.PathLike) -> Path:
+    """Write PNG bytes (:func:`figure_png_bytes`) to ``path``, atomically; the parent folder
+    is created if needed.  Lets a figure drawn once go both to a file and into a report.
+
+    Raises
+    ------
+    InputError
+        If the file cannot be written.
+    """
     out = Path(path)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        write_bytes(out, figure_png_bytes(fig, dpi=dpi))   # atomic, unique temporary name
+        write_bytes(out, data)   # atomic, unique temporary name
     except OSError as exc:
         raise InputError(f"path: cannot write figure to {out} ({exc.strerror})") from None
     return out

@@ -600,17 +600,24 @@ def _find_seeds(config, path: str = "") -> list[tuple[str, object]]:
 
 
 # --------------------------------------------------------------------------- figures
-def _figure(fig, alt: str, caption: str) -> dict:
-    data = base64.b64encode(figures.figure_png_bytes(fig)).decode("ascii")
+def _figure(png: bytes, alt: str, caption: str) -> dict:
+    data = base64.b64encode(png).decode("ascii")
     return {"src": f"data:image/png;base64,{data}", "alt": alt, "caption": caption}
 
 
-def _figures(results, trace, trace_info, controllers, primary, paper) -> tuple[list, list]:
+def _figures(results, trace, trace_info, controllers, primary, paper,
+             rendered: Mapping | None = None) -> tuple[list, list]:
+    rendered = dict(rendered or {})
+
+    def png(key, draw):
+        # a figure the caller already drew (and wrote to a file) is not drawn again
+        return rendered[key] if key in rendered else figures.figure_png_bytes(draw())
+
     views, missing = [], []
     if trace is not None:
         info = dict(trace_info or {})
         views.append(_figure(
-            figures.fig4_trace(trace, info), "Fig. 4 style trace",
+            png("fig4", lambda: figures.fig4_trace(trace, info)), "Fig. 4 style trace",
             f"Fig. 4 style: measured and desired LVEDP (top) and pump speed (bottom) of "
             f"patient {info.get('patient', '?')} in scenario {info.get('scenario', '?')} "
             f"under each controller (one shared past until the controller starts)."))
@@ -618,7 +625,7 @@ def _figures(results, trace, trace_info, controllers, primary, paper) -> tuple[l
         missing.append("No trace was recorded, so there is no Fig. 4 style figure.")
     if controllers and {"scenario", "controller", "sae_mmHg"} <= set(results.columns):
         views.append(_figure(
-            figures.fig5_boxplots(results, controllers=controllers),
+            png("fig5", lambda: figures.fig5_boxplots(results, controllers=controllers)),
             "Fig. 5 style SAE box plots",
             "Fig. 5 style: SAE per scenario and controller on a log axis (the scenarios "
             "span two orders of magnitude); box: quartiles, line: median, whiskers: "
@@ -628,7 +635,8 @@ def _figures(results, trace, trace_info, controllers, primary, paper) -> tuple[l
     if primary is not None:
         a, b = primary["a"], primary["b"]
         views.append(_figure(
-            figures.paper_comparison_figure(primary["df"], paper, a=a, b=b),
+            figures.figure_png_bytes(figures.paper_comparison_figure(primary["df"], paper,
+                                                                     a=a, b=b)),
             "SAE ours vs paper",
             f"Mean SAE per scenario, ours ({a}, {b}) beside the paper's (MFAC, PID), on a "
             f"log axis; whiskers reach mean + 1 std (upwards only: a sum of absolute errors "
@@ -645,7 +653,8 @@ def write_report(path: str | os.PathLike, results: pd.DataFrame,
                  extra_sections: Sequence[tuple[str, str]] | None = None,
                  timing: Mapping | None = None, failures=None,
                  comparisons: Sequence[pd.DataFrame] | None = None,
-                 provenance: Mapping | None = None) -> Path:
+                 provenance: Mapping | None = None,
+                 figure_png: Mapping[str, bytes] | None = None) -> Path:
     """Write the study report as one self-contained HTML page.
 
     Parameters
@@ -689,6 +698,9 @@ def write_report(path: str | os.PathLike, results: pd.DataFrame,
     provenance : mapping, optional
         Date, host, versions, git commit and command line (default:
         :func:`collect_provenance` now).
+    figure_png : mapping, optional
+        PNG bytes of figures already drawn for ``results`` and ``trace`` (``"fig4"``: the
+        trace, ``"fig5"``: the box plots), embedded as they are instead of drawn again.
 
     Returns
     -------
@@ -737,7 +749,8 @@ def write_report(path: str | os.PathLike, results: pd.DataFrame,
         listed = [str(c) for c in config["controllers"] if str(c) in present]
         controllers = listed + [c for c in controllers if c not in listed]
     fail_rows = _failure_rows(results, failures)
-    fig_views, fig_missing = _figures(results, trace, trace_info, controllers, primary, paper)
+    fig_views, fig_missing = _figures(results, trace, trace_info, controllers, primary, paper,
+                                      figure_png)
     seeds = _find_seeds(config or {})
     duration = (config or {}).get("protocol", {}).get("duration_s") if config else None
     context = {

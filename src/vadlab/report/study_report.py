@@ -20,7 +20,7 @@ from vadlab.control import load_controller_presets
 from vadlab.control.registry import CONTROLLER_PRESETS
 from vadlab.io import write_csv
 from vadlab.report.faults_section import supervision_section
-from vadlab.report.figures import fig4_trace, fig5_boxplots, save_figure
+from vadlab.report.figures import fig4_trace, fig5_boxplots, figure_png_bytes, save_png
 from vadlab.report.html import html_table, render_fragment, write_report
 from vadlab.workflows.statistics import cohort_table, summary_table, wilcoxon_table
 from vadlab.workflows.study.config import StudyConfig
@@ -70,13 +70,15 @@ def write_outputs(store: ResultStore, results: pd.DataFrame, config: StudyConfig
         comparisons.append(table)
     write_csv(summary_table(results), root / "summary.csv")
     trace, info = store.read_trace()
+    drawn = {}     # each figure is drawn once: to its file and into the report
     if trace is not None:
-        save_figure(fig4_trace(trace, info), root / "fig4_trace.png")
-        paths["fig4"] = root / "fig4_trace.png"
+        drawn["fig4"] = figure_png_bytes(fig4_trace(trace, info))
+        paths["fig4"] = save_png(drawn["fig4"], root / "fig4_trace.png")
     if not ok.empty:
-        save_figure(fig5_boxplots(results, controllers=tuple(config.controllers)),
-                    root / "fig5_sae_boxplots.png")
-        paths["fig5"] = root / "fig5_sae_boxplots.png"
+        present = set(results["controller"].astype(str))
+        drawn["fig5"] = figure_png_bytes(fig5_boxplots(
+            results, controllers=[c for c in config.controllers if c in present]))
+        paths["fig5"] = save_png(drawn["fig5"], root / "fig5_sae_boxplots.png")
     failures = results[results["status"] != "ok"] if not results.empty else results
     cmd = rerun_command(config, root)
     sections = [controller_settings_section(config), cohort_section(results, config)]
@@ -86,7 +88,7 @@ def write_outputs(store: ResultStore, results: pd.DataFrame, config: StudyConfig
     sections += ([supervision] if supervision else []) + list(extra_sections or [])
     write_report(root / "report.html", results, wil, config.as_dict(), __version__, cmd,
                  trace=trace, trace_info=info, timing=timing, failures=failures,
-                 extra_sections=sections, comparisons=comparisons)
+                 extra_sections=sections, comparisons=comparisons, figure_png=drawn)
     paths["report"] = root / "report.html"
     return paths
 
