@@ -48,7 +48,7 @@ from vadlab.scenarios.scenario import (
     resolve_scenarios,
 )
 from vadlab.workflows.statistics import wilcoxon_table
-from vadlab.workflows.study.config import StudyConfig
+from vadlab.workflows.study.config import PID_GAIN_SETS, StudyConfig
 from vadlab.workflows.study.study import StudyRun, run_study
 
 # --- patients ----------------------------------------------------------------------------
@@ -106,14 +106,15 @@ class MFAC(_c.MFAC):
 
 
 class PID(_c.PID):
-    """PID with anti-windup for the LVAD: ``gains="tuned"`` (this model, preset ``pid_tuned``)
-    or ``"paper"`` (kp 133.09, ki 17.17, kd 10.21); settings override the preset."""
+    """PID with anti-windup for the LVAD: ``gains="tuned"`` (this model, preset ``pid_tuned``),
+    ``"paper"`` (kp 133.09, ki 17.17, kd 10.21) or ``"paper-ideal"`` (the printed P, I, D in
+    Simulink's ideal form P(1 + I/s + Ds)); settings override the preset."""
 
     def __init__(self, gains: str = "tuned", rate: str = "sample", **settings):
-        if gains not in ("tuned", "paper"):
-            raise InputError(f"gains: must be 'tuned' or 'paper', got {gains!r}")
-        super().__init__(**{**_preset(f"pid_{gains}"), **settings})
-        self.rate, self.name = rate, "pid" if gains == "tuned" else "pid-paper"
+        if gains not in PID_GAIN_SETS:
+            raise InputError(f"gains: must be one of {', '.join(PID_GAIN_SETS)}, got {gains!r}")
+        super().__init__(**{**_preset(CONTROLLER_PRESETS[PID_GAIN_SETS[gains]]), **settings})
+        self.rate, self.name = rate, PID_GAIN_SETS[gains]
 
 
 class ConstantSpeed(_c.ConstantSpeed):

@@ -5,7 +5,7 @@
     vadlab sensitivity --scenario all|NAME[,NAME] --method oat|morris|sobol
                        [--samples N] [--perturbation 0.2] [--parameters LIST]
                        [--levels 4] [--no-second-order] [--seed 1]
-                       [--workers N] [--scheduler ADDRESS] [--pid-gains tuned|paper]
+                       [--workers N] [--scheduler ADDRESS] [--pid-gains tuned|paper|paper-ideal]
                        [--preset lvad] [--protocol FILE] --out DIR
 
 Every bad value ends with one line ``vadlab: error: <field>: ...`` and exit code 2, before
@@ -153,7 +153,8 @@ def register(sub) -> None:
     p.add_argument("--workers", type=positive_int, default=None,
                    help="local worker processes (default: all cores)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://host:port")
-    p.add_argument("--pid-gains", default="tuned", help="tuned (default) or paper")
+    p.add_argument("--pid-gains", default="tuned",
+                   help="tuned (default), paper or paper-ideal (see vadlab study --help)")
     p.add_argument("--preset", default="lvad", help="nominal parameter preset (default lvad, the study's)")
     p.add_argument("--protocol", default=None,
                    help="TOML file of protocol fields (default: the paper's protocol)")

@@ -123,7 +123,9 @@ def add_study_options(p) -> None:
                    help="controller every other one is compared with (Wilcoxon signed-rank "
                         "on paired SAE); default pid if in the study, else the last one")
     p.add_argument("--pid-gains", default=None,
-                   help=f"tuned or paper (default {d.pid_gains})")
+                   help=f"tuned, paper (the printed gains as parallel-form kp, ki, kd) or "
+                        f"paper-ideal (the printed P, I, D in the ideal form P(1 + I/s + Ds)) "
+                        f"(default {d.pid_gains})")
     p.add_argument("--mfac-values", default=None,
                    help=f"paper or tuned (default {d.mfac_values})")
     p.add_argument("--mfac-update", default=None,

@@ -27,6 +27,7 @@ CONTROLLER_PRESETS = {
     "mfac": "mfac_paper",
     "pid": "pid_tuned",
     "pid-paper": "pid_paper",
+    "pid-paper-ideal": "pid_paper_ideal",
     "constant": "constant",
     "mfac-pfdl": "mfac_partial",
     "mfac-ffdl": "mfac_full",

@@ -4,20 +4,21 @@ The paper leaves several choices unstated; vadlab makes each a named option with
 (docs/study.md).  :func:`run_robustness` reruns the study around a base configuration with
 one option switched to its alternative reading at a time:
 
-==================  ==========================================================
-variant             what changes
-==================  ==========================================================
-``default``         nothing (the base configuration)
-``mfac-per-beat``   MFAC updates once per detected beat instead of every sample
-``mfac-inner-10``   MFAC makes 10 updates per sample (a 2 kHz Simulink base rate)
-``noise-1``         sensor noise variance 1 mmHg^2 (Table IV) instead of 0
-``noise-4``         sensor noise variance 4 mmHg^2
-``run-length``      the other run length (300 s <-> 250 s)
-``pump-dynamics``   the other pump-speed model (rotor lag <-> instantaneous)
-``pid-paper``       the PID with the paper's printed gains instead of the tuned ones
-``mfac-tuned``      MFAC with values tuned like the PID's instead of the paper's
-``cohort``          the other cohort rule (accepted <-> literal +/-20 %)
-==================  ==========================================================
+=====================  ============================================================
+variant                what changes
+=====================  ============================================================
+``default``            nothing (the base configuration)
+``mfac-per-beat``      MFAC updates once per detected beat instead of every sample
+``mfac-inner-10``      MFAC makes 10 updates per sample (a 2 kHz Simulink base rate)
+``noise-1``            sensor noise variance 1 mmHg^2 (Table IV) instead of 0
+``noise-4``            sensor noise variance 4 mmHg^2
+``run-length``         the other run length (300 s <-> 250 s)
+``pump-dynamics``      the other pump-speed model (rotor lag <-> instantaneous)
+``pid-paper``          the PID with the paper's printed gains instead of the tuned ones
+``pid-paper-ideal``    the printed P, I, D in Simulink's ideal form P(1 + I/s + Ds)
+``mfac-tuned``         MFAC with values tuned like the PID's instead of the paper's
+``cohort``             the other cohort rule (accepted <-> literal +/-20 %)
+=====================  ============================================================
 
 Each variant is a full study (resumable, local or Dask) in ``out/variants/<variant>``;
 ``robustness.csv`` has one row per scenario x variant with the verdict (``better``), both
@@ -62,6 +63,8 @@ VARIANTS = {
                       lambda c: _protocol(c, pump_dynamics=_other(c.protocol.pump_dynamics,
                                                                   "rotor", "instant"))),
     "pid-paper": ("PID with the paper's printed gains", lambda c: replace(c, pid_gains="paper")),
+    "pid-paper-ideal": ("PID with the paper's printed gains in the ideal form P(1 + I/s + Ds)",
+                        lambda c: replace(c, pid_gains="paper-ideal")),
     "mfac-tuned": ("MFAC tuned like the PID", lambda c: replace(c, mfac_values="tuned")),
     "cohort": ("the other cohort rule (accepted / literal)",
                lambda c: replace(c, cohort=_other(c.cohort, "accepted", "literal"))),

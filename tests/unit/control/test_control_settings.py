@@ -122,6 +122,13 @@ def test_presets_content():
     assert (m["u_min"], m["u_max"], m["direction"], m["u0"]) == (1800.0, 3000.0, -1, 2400.0)
     q = p["pid_paper"]
     assert (q["kp"], q["ki"], q["kd"]) == (133.09, 17.17, 10.21)
+    # the same printed P, I, D in the ideal form P(1 + I/s + Ds): parallel ki = P*I, kd = P*D
+    ideal = p["pid_paper_ideal"]
+    assert ideal["kp"] == q["kp"]
+    assert ideal["ki"] == pytest.approx(q["kp"] * q["ki"], abs=1e-4)
+    assert ideal["kd"] == pytest.approx(q["kp"] * q["kd"], abs=1e-4)
+    assert {k: v for k, v in ideal.items() if k not in ("ki", "kd", "provenance")} == \
+        {k: v for k, v in q.items() if k not in ("ki", "kd", "provenance")}
     # pid_tuned holds the output of `vadlab tune-pid` on vadlab's own plant (not the paper's)
     assert not p["pid_tuned"].get("provisional", False)
     assert "vadlab tune-pid" in p["pid_tuned"]["provenance"]

@@ -17,7 +17,8 @@ from vadlab.scenarios.protocol import Protocol
 from vadlab.scenarios.scenario import resolve_scenarios
 from vadlab.sensing.faults import FAULT_KINDS
 
-PID_GAIN_SETS = {"tuned": "pid", "paper": "pid-paper"}
+#: ``paper-ideal``: the paper's printed gains read as Simulink's ideal PID form P(1 + I/s + Ds)
+PID_GAIN_SETS = {"tuned": "pid", "paper": "pid-paper", "paper-ideal": "pid-paper-ideal"}
 MFAC_VALUE_SETS = {"paper": "mfac", "tuned": "mfac-tuned"}
 MFAC_KINDS = ("mfac", "mfac-pfdl", "mfac-ffdl", "mfac-tuned")
 
@@ -50,8 +51,9 @@ class StudyConfig:
     controllers : tuple of str
         Controllers compared on every patient (paper: mfac, pid).
     pid_gains : str
-        ``tuned`` (gains found by ``vadlab tune-pid`` on this model, the default) or
-        ``paper`` (kp 133.09, ki 17.17, kd 10.21 as printed).
+        ``tuned`` (gains found by ``vadlab tune-pid`` on this model, the default),
+        ``paper`` (kp 133.09, ki 17.17, kd 10.21 as printed, read as the parallel form) or
+        ``paper-ideal`` (the printed P, I, D read as Simulink's ideal form P(1 + I/s + Ds)).
     mfac_values : str
         ``paper`` (the paper's "empirically chosen" values, the default) or ``tuned``
         (found by ``vadlab tune-mfac`` with the same procedure as the PID's).
@@ -146,7 +148,8 @@ class StudyConfig:
         if not isinstance(self.supervisor, bool):
             raise InputError(f"supervisor: must be true or false, got {self.supervisor!r}")
         if self.pid_gains not in PID_GAIN_SETS:
-            raise InputError(f"pid-gains: must be 'tuned' or 'paper', got {self.pid_gains!r}")
+            raise InputError(f"pid-gains: must be one of {', '.join(PID_GAIN_SETS)}, got "
+                             f"{self.pid_gains!r}")
         if self.mfac_values not in MFAC_VALUE_SETS:
             raise InputError(f"mfac-values: must be 'paper' or 'tuned', got {self.mfac_values!r}")
         if not (isinstance(self.noise_variance, (int, float)) and not isinstance(self.noise_variance, bool)
