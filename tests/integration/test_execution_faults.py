@@ -45,11 +45,13 @@ def test_a_job_that_always_kills_its_worker_ends_in_one_error():
 
 
 _ORPHAN_SCRIPT = textwrap.dedent("""
-    import sys, time
+    import os, sys, time
     from vadlab.experiments.execution import map_jobs
 
     def slow(job):
-        print("worker", flush=True)
+        # one write(2) of less than PIPE_BUF bytes: the two workers' lines cannot interleave
+        # (print may write the text and the newline separately: "workerworker")
+        os.write(1, b"worker\\n")
         time.sleep(120)
         return job
 
