@@ -155,7 +155,8 @@ def register(sub) -> None:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://host:port")
     p.add_argument("--pid-gains", default="tuned",
                    help="tuned (default), paper or paper-ideal (see vadlab study --help)")
-    p.add_argument("--preset", default="lvad", help="nominal parameter preset (default lvad, the study's)")
+    p.add_argument("--preset", default="lvad",
+                   help="nominal parameter preset (default lvad, the study's)")
     p.add_argument("--protocol", default=None,
                    help="TOML file of protocol fields (default: the paper's protocol)")
     p.add_argument("--out", required=True, help="output folder")

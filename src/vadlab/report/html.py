@@ -607,7 +607,7 @@ def _figure(png: bytes, alt: str, caption: str) -> dict:
 
 def _figures(results, trace, trace_info, controllers, primary, paper,
              rendered: Mapping | None = None) -> tuple[list, list]:
-    rendered = dict(rendered or {})
+    rendered = rendered or {}
 
     def png(key, draw):
         # a figure the caller already drew (and wrote to a file) is not drawn again

@@ -255,7 +255,7 @@ def write_tuned(path, controller: str, result: dict) -> Path:
     cmd = (f"vadlab {spec['command']} --patients {result['patients_per_scenario']} --scenario "
            f"{'all' if len(scen) == 6 else ','.join(scen)} --seed {result['seed']} "
            f"--speed-weight {result['speed_weight']:g} --max-evaluations "
-           f"{result.get('max_evaluations', 80)} --update {result['protocol'].get('update')} "
+           f"{result['max_evaluations']} --update {result['protocol']['update']} "
            f"--out {path.name}")
     tr, pp = result["training"], result["paper_training"]
     entry = {

@@ -83,7 +83,7 @@ _CONCRETE_CHANGE = {
 def describe_change(variant: str, base: StudyConfig, config: StudyConfig) -> str:
     """What ``variant`` changes, in the values it ran with (``VARIANTS``' text otherwise)."""
     concrete = _CONCRETE_CHANGE.get(variant)
-    return concrete(base, config) if concrete and variant != "default" else VARIANTS[variant][0]
+    return concrete(base, config) if concrete else VARIANTS[variant][0]
 
 
 COLUMNS = ("scenario", "variant", "change", "better", "p_signed_rank", "p_rank_sum", "n",
@@ -166,5 +166,5 @@ def verdict_changes(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-__all__ = ["COLUMNS", "VARIANTS", "describe_change", "robustness_table", "run_robustness", "variant_configs",
-           "verdict_changes"]
+__all__ = ["COLUMNS", "VARIANTS", "describe_change", "robustness_table", "run_robustness",
+           "variant_configs", "verdict_changes"]
