@@ -1,7 +1,9 @@
 """The accepted cohort, the calibration objective and the robustness analysis (issue #9)."""
 
 import math
+import tomllib
 from dataclasses import replace
+from importlib import resources
 
 import numpy as np
 import pandas as pd
@@ -13,7 +15,15 @@ from vadlab.experiments.cohort import cohort_patient, start_indices
 from vadlab.experiments.noise import sensor_noise
 from vadlab.model.parameters import ParameterSet
 from vadlab.scenarios.protocol import Protocol
-from vadlab.workflows.calibrate import CalibrationSettings, Targets, loss
+from vadlab.workflows.calibrate import (
+    CalibrationSettings,
+    Targets,
+    calibrate,
+    loss,
+    nominal_objective,
+    nominal_terms,
+    write_preset,
+)
 from vadlab.workflows.robustness import (
     VARIANTS,
     describe_change,
@@ -83,6 +93,65 @@ def test_calibration_loss_is_zero_at_the_paper_and_grows_away_from_it():
     assert j1 == pytest.approx(6 * math.log(2.0) ** 2)
     # Table IV at variance 1 and Table V's PID column, as printed
     assert t.snr_db["rpa-increase"] == 30.11 and t.pid_sae_mean["postural"] == 3330.475
+
+
+def test_global_calibration_starts_its_cohort_stage_at_the_global_best(tmp_path):
+    """The global method: a differential evolution on the nominal patient, then Nelder-Mead
+    on the calibration cohort from its best point; both recorded in the preset written."""
+    cfg = replace(StudyConfig(), protocol=PROTOCOL)
+    s = CalibrationSettings(method="global", parameters=("Eesrvf",),
+                            bounds={"Eesrvf": (0.4, 1.75)}, generations=1, population=3,
+                            patients=2, max_evaluations=2, config=cfg)
+    res = calibrate(s, workers=1)
+    g = res.global_search
+    # at least popsize x parameters candidates, initial population plus one generation
+    # (scipy rounds a Sobol-initialised population up to a power of two)
+    assert g["evaluations"] >= (s.generations + 1) * s.population * len(s.parameters)
+    assert 0.4 <= g["values"]["Eesrvf"] <= 1.75
+    assert res.evaluations[0]["values"]["Eesrvf"] == pytest.approx(g["values"]["Eesrvf"])
+    # the global stage's objective is the one it reports for its best point
+    base = ParameterSet.preset(s.base_preset)
+    j1 = nominal_objective(np.log([g["values"]["Eesrvf"]]), ("Eesrvf",), base.as_dict(),
+                           cfg.as_dict(), Targets.paper(), s.weight_snr)
+    assert j1 == pytest.approx(g["objective"])
+    doc = (write_preset(res, tmp_path / "p.toml")).read_text()
+    assert 'method = "global"' in doc and "[calibration.global_search]" in doc
+    assert "Table V fitted" in doc
+
+
+def test_calibrate_defaults_are_what_the_shipped_lvad_preset_was_fitted_with():
+    """``vadlab calibrate`` without options reproduces the shipped default patient: its
+    method, parameters, bounds and sizes are the ones lvad.toml records."""
+    rec = tomllib.loads(resources.files("vadlab").joinpath(
+        "data/parameters/lvad.toml").read_text(encoding="utf-8"))["calibration"]
+    d = CalibrationSettings()
+    assert rec["method"] == d.method == "global"
+    assert rec["parameters"] == list(d.parameters)
+    assert {k: tuple(v) for k, v in rec["bounds"].items()} == d.bounds
+    assert rec["patients_per_scenario"] == d.patients and rec["seed"] == d.seed
+    assert rec["global_search"]["generations"] == d.generations
+    assert rec["global_search"]["population"] == d.population
+    assert rec["evaluations"] <= d.max_evaluations
+    # every fitted value lies strictly inside its bounds
+    values = ParameterSet.preset("lvad")
+    for name, (lo, hi) in d.bounds.items():
+        assert lo < values[name] < hi, name
+    # the snr method keeps its own two parameters
+    assert CalibrationSettings(method="snr").parameters == ("Eeslvf", "Vtotal")
+
+
+def test_nominal_objective_charges_a_patient_outside_the_clinical_ranges():
+    """An overfilled patient (LVEDP far above 15 mmHg at 2400 rpm) pays the clinical
+    penalty; the calibrated LVAD patient does not."""
+    cfg = replace(StudyConfig(), protocol=PROTOCOL)
+    base = ParameterSet.preset("lvad")
+    t = Targets.paper()
+    ok = nominal_terms(np.log([base["Vtotal"]]), ("Vtotal",), base.as_dict(), cfg.as_dict(),
+                       t, 0.1)
+    over = nominal_terms(np.log([base["Vtotal"] + 1500.0]), ("Vtotal",), base.as_dict(),
+                         cfg.as_dict(), t, 0.1)
+    assert ok["clinical"] == 0.0 and ok["failed"] == 0.0 and ok["sae"] > 0.0
+    assert over["clinical"] >= 10.0
 
 
 def test_variants_switch_one_assumption_each():

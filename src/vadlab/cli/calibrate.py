@@ -10,6 +10,8 @@ from vadlab.cli.common import non_negative_int, positive_int
 from vadlab.errors import InputError
 from vadlab.workflows.calibrate import (
     CALIBRATION_SEED,
+    METHOD_DEFAULTS,
+    METHODS,
     CalibrationSettings,
     calibrate,
     write_preset,
@@ -32,18 +34,23 @@ def _bounds(text: str) -> dict:
 
 
 def cmd_calibrate(args) -> int:
-    names = tuple(p.strip() for p in args.parameters.split(",") if p.strip())
-    bounds = _bounds(args.bounds)
+    names = tuple(p.strip() for p in (args.parameters or "").split(",") if p.strip())
+    bounds = _bounds(args.bounds or "")
     start = {k: float(v) for k, v in (item.split("=") for item in args.start.split(",")
                                       if item.strip())} if args.start else {}
     settings = CalibrationSettings(parameters=names, bounds=bounds, start=start,
                                    base_preset=args.base, seed=args.seed,
                                    patients=args.patients,
                                    max_evaluations=args.max_evaluations,
-                                   config=StudyConfig(preset=args.base), method=args.method)
+                                   config=StudyConfig(preset=args.base), method=args.method,
+                                   generations=args.generations, population=args.population)
 
     def progress(i, values, j):
         vals = ", ".join(f"{k} {v:.4g}" for k, v in values.items())
+        if isinstance(i, str):          # a generation of the global search: its best point
+            print(f"vadlab calibrate: global search, {i}: best {vals}", file=sys.stderr,
+                  flush=True)
+            return
         print(f"vadlab calibrate: evaluation {i}: {vals}: {j:+.4f}", file=sys.stderr,
               flush=True)
 
@@ -65,14 +72,18 @@ def register(sub) -> None:
     d = CalibrationSettings()
     p = sub.add_parser("calibrate", help="fit the nominal LVAD patient to Table V's PID column "
                                          "and Table IV's SNR")
-    p.add_argument("--method", default=d.method, choices=("snr", "joint"),
-                   help="snr (default): Eeslvf to Table IV's SNR and Vtotal to the centre of "
-                        "3-15 mmHg, Table V validated; joint: both tables fitted at once")
-    p.add_argument("--parameters", default=",".join(d.parameters),
-                   help=f"Table I parameters to fit (default {','.join(d.parameters)})")
-    p.add_argument("--bounds", default=",".join(f"{k}={lo:g}:{hi:g}"
-                                                for k, (lo, hi) in d.bounds.items()),
-                   help="NAME=LOW:HIGH for each parameter")
+    p.add_argument("--method", default=d.method, choices=METHODS,
+                   help="global (default, reproduces the shipped lvad preset): a differential "
+                        "evolution on the nominal patient, then Nelder-Mead on the calibration "
+                        "cohort, fitting Table V's PID column and Table IV's SNR; joint: the "
+                        "Nelder-Mead stage alone; snr: Eeslvf to Table IV's SNR and Vtotal to "
+                        "the centre of 3-15 mmHg, Table V validated (the earlier default)")
+    p.add_argument("--parameters", default=None,
+                   help="Table I parameters to fit (default: the method's own; global and "
+                        f"joint: {','.join(METHOD_DEFAULTS['global'])}; snr: Eeslvf,Vtotal)")
+    p.add_argument("--bounds", default=None,
+                   help="NAME=LOW:HIGH for each parameter (default: the method's own, "
+                        "docs/model.md)")
     p.add_argument("--start", default=None, help="NAME=VALUE starting values (default: base)")
     p.add_argument("--base", default=d.base_preset, help=f"preset changed (default {d.base_preset})")
     p.add_argument("--patients", type=positive_int, default=d.patients,
@@ -81,6 +92,10 @@ def register(sub) -> None:
                    help=f"calibration seed (default {CALIBRATION_SEED}; studies use 1, tuning 1001)")
     p.add_argument("--max-evaluations", type=positive_int, default=d.max_evaluations,
                    help=f"objective evaluations (default {d.max_evaluations})")
+    p.add_argument("--generations", type=positive_int, default=d.generations,
+                   help=f"global: differential-evolution generations (default {d.generations})")
+    p.add_argument("--population", type=positive_int, default=d.population,
+                   help=f"global: population per parameter (default {d.population})")
     p.add_argument("--workers", type=positive_int, default=None,
                    help="local worker processes (default all cores)")
     p.add_argument("--name", default="lvad", help="name of the preset written")

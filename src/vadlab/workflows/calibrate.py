@@ -11,21 +11,19 @@ the patient and not on any choice of ours beyond the protocol:
   (the paper's definition, :func:`vadlab.sensing.sensor.snr_db`): at variance 1 it is the
   mean square of the LV pressure the sensor sees.
 
-Two methods (``CalibrationSettings.method``):
+Three methods (``CalibrationSettings.method``):
 
-``snr`` (the default) changes the two parameters the data demand and finds each by a
-one-dimensional root find (:func:`scipy.optimize.brentq`):
+``snr`` (the earlier default) changes two parameters and finds each by a one-dimensional
+root find (:func:`scipy.optimize.brentq`):
 
 * ``Eeslvf`` (LV end-systolic elastance: systolic failure) so that the nominal patient's mean
   SNR over the six scenarios (constant 2400 rpm, Table IV's protocol) equals Table IV's mean
   at variance 1 (30.87 dB): the LV pulse the sensor sees sets the SNR;
 * ``Vtotal`` (total blood volume), inside that search, so that the nominal LVEDP at 2400 rpm
-  is the centre of the paper's 3-15 mmHg range (9 mmHg): the Table III cohort spreads about
-  +/-9 mmHg around the nominal LVEDP, and the paper admits patients only inside the range.
+  is the centre of the paper's 3-15 mmHg range (9 mmHg).
 
-Table V's PID column is then *validated*, not fitted: no patient of this plant that is an
-LVAD patient reproduces it (docs/model.md), and a joint fit is pulled to ventricles with an
-EF near 35-40 % whose PID runs fall into limit cycles, at the cost of the SNR.
+Table V's PID column is then only *validated*, and it fails: with Table I's right ventricle
+the printed PID gives 2-22 times less SAE than Table V in five scenarios (docs/model.md).
 
 ``joint`` fits the named parameters to both targets at once with
 :func:`scipy.optimize.minimize` (Nelder-Mead on log values within bounds) minimising
@@ -43,7 +41,22 @@ patients that are LVAD patients (a search on Table V alone drifts to ventricles 
 40 % whose PID runs fall into limit cycles; docs/model.md).  The SNR of a
 scenario is taken from the noise-free LV pressure of the PID runs of that scenario after a
 20 s start-up (Table IV's runs followed the same protocol: their beat counts match the
-study's run length).  """
+study's run length).
+
+``global`` (the default; it made the shipped ``lvad``) is ``joint`` with a global first
+stage, because Table V's PID column is matched only far from Table I (a right ventricle a
+fifth as strong, docs/model.md) and a Nelder-Mead search from Table I stalls in the nearest
+valley: a differential evolution
+(:func:`scipy.optimize.differential_evolution`, seeded by the calibration seed) over the
+log-parameters within their bounds minimises, on the *nominal* patient alone (six PID runs
+per candidate, no cohort),
+
+.. math::
+    J_1 = \\sum_s \\left[\\ln\\frac{S_s}{\\bar S^{paper}_s}\\right]^2
+        + w_{snr} \\sum_s \\left[\\frac{SNR_s - SNR^{paper}_s}{1\\,\\mathrm{dB}}\\right]^2
+
+plus the same clinical penalty; its best point starts the Nelder-Mead stage on the
+calibration cohort (``J`` above), which alone can fit the spreads.  """
 
 from __future__ import annotations
 
@@ -57,7 +70,7 @@ from pathlib import Path
 
 import numpy as np
 import tomli_w
-from scipy.optimize import brentq, minimize
+from scipy.optimize import brentq, differential_evolution, minimize
 
 from vadlab.cohort.patients import PatientParameterSets
 from vadlab.control.registry import create
@@ -68,14 +81,14 @@ from vadlab.experiments.cohort import cohort_patient
 from vadlab.experiments.execution import run_jobs
 from vadlab.experiments.hemodynamics import clinical_checks, steady_state
 from vadlab.experiments.noise import sensor_noise
-from vadlab.experiments.trial import finish, score
+from vadlab.experiments.trial import finish, score, start
 from vadlab.model.parameters import PARAMETER_SPECS, ParameterSet
-from vadlab.scenarios.scenario import PAPER_SCENARIOS
+from vadlab.scenarios.scenario import PAPER_SCENARIOS, Scenario
 from vadlab.workflows.study.config import StudyConfig
 
 #: Seed of the calibration cohort (evaluation: 1, controller tuning: 1001).
 CALIBRATION_SEED = 2001
-METHODS = ("snr", "joint")
+METHODS = ("snr", "joint", "global")
 SNR_STARTUP_S = 20.0
 _KNOWN = {s.name for s in PARAMETER_SPECS}
 
@@ -102,13 +115,24 @@ class Targets:
         return cls(mean, std, snr)
 
 
+#: What each method fits by default (``parameters`` and ``bounds`` left empty): ``snr`` its
+#: two root finds; ``joint`` and ``global`` the nine parameters of the shipped ``lvad``
+#: preset (docs/model.md), within bounds none of its values sits on.
+METHOD_DEFAULTS = {
+    "snr": {"Eeslvf": (0.5, 2.0), "Vtotal": (4000.0, 6000.0)},
+    "global": {"Eeslvf": (0.45, 2.0), "Eesrvf": (0.26, 1.75), "Vtotal": (4000.0, 6500.0),
+               "lambda_lvf": (0.014, 0.056), "Esv": (0.0065, 0.052), "Epa": (0.03, 0.45),
+               "Rao": (0.02, 0.4), "cannula_kR": (0.0015, 0.024), "Rsv": (0.03, 0.24)},
+}
+METHOD_DEFAULTS["joint"] = METHOD_DEFAULTS["global"]
+
+
 @dataclass(frozen=True)
 class CalibrationSettings:
-    """What is fitted, on what, and how."""
+    """What is fitted, on what, and how (the default reproduces the shipped ``lvad``)."""
 
-    parameters: tuple = ("Eeslvf", "Vtotal")
-    bounds: dict = field(default_factory=lambda: {"Eeslvf": (0.5, 2.0),
-                                                  "Vtotal": (4000.0, 6000.0)})
+    parameters: tuple = ()
+    bounds: dict = field(default_factory=dict)
     start: dict = field(default_factory=dict)
     base_preset: str = "paper"
     patients: int = 8
@@ -117,12 +141,21 @@ class CalibrationSettings:
     weight_snr: float = 0.1
     max_evaluations: int = 40
     config: StudyConfig = field(default_factory=StudyConfig)
-    method: str = "snr"
+    method: str = "global"
     lvedp_target_mmHg: float = 9.0
+    #: ``global``: generations and population (per parameter) of the differential evolution.
+    generations: int = 25
+    population: int = 10
 
     def __post_init__(self):
         if self.method not in METHODS:
             raise InputError(f"method: must be one of {', '.join(METHODS)}, got {self.method!r}")
+        defaults = METHOD_DEFAULTS[self.method]
+        if not self.parameters:
+            object.__setattr__(self, "parameters", tuple(defaults))
+        if not self.bounds:
+            object.__setattr__(self, "bounds", {k: v for k, v in defaults.items()
+                                                if k in self.parameters})
         if self.method == "snr" and set(self.parameters) != {"Eeslvf", "Vtotal"}:
             raise InputError("parameters: the snr method fits Eeslvf and Vtotal")
         if not self.parameters:
@@ -137,6 +170,10 @@ class CalibrationSettings:
                 raise InputError(f"bounds: {p} needs 0 < low < high, got {lo}, {hi}")
         if self.patients < 1:
             raise InputError("patients: must be >= 1")
+        if self.generations < 1:
+            raise InputError("generations: must be >= 1")
+        if self.population < 1:
+            raise InputError("population: must be >= 1")
 
 
 def _patient_job(job: dict) -> dict:
@@ -184,6 +221,65 @@ def evaluate(values: dict, settings: CalibrationSettings, workers=None, schedule
 
 
 CLINICAL_PENALTY = 10.0
+FAILED_SCENARIO_PENALTY = 25.0   # a scenario without usable runs: as bad as a factor e^5 off
+
+
+def nominal_terms(z, names, base_values: dict, config: dict, targets: Targets,
+                  weight_snr: float) -> dict:
+    """The parts of ``J_1`` (module docstring) of the nominal patient at log-parameters ``z``:
+    ``clinical`` (penalties), ``sae`` and ``snr`` (residual sums), ``failed`` (penalties)."""
+    values = dict(base_values)
+    values.update({n: float(np.exp(v)) for n, v in zip(names, z)})
+    patient = ParameterSet(values, name="calibration")
+    protocol = StudyConfig.from_dict(config).protocol
+    terms = {"clinical": 0.0, "sae": 0.0, "snr": 0.0, "failed": 0.0}
+    try:
+        checks = clinical_checks(steady_state(patient, rpm=protocol.initial_speed_rpm))
+        terms["clinical"] = sum(0.0 if c["ok"] else CLINICAL_PENALTY for c in checks.values())
+    except Exception:           # a candidate that does not settle fails every check
+        terms["clinical"] = CLINICAL_PENALTY * 5
+    n = int(round(protocol.duration_s * 200.0))
+    k0 = int(SNR_STARTUP_S * 200.0)
+    for s in PAPER_SCENARIOS:
+        try:
+            run = finish(start(patient, Scenario.load(s), protocol, np.zeros(n)),
+                         create("pid-paper", update=protocol.update))
+            sae = score(run)["sae_mmHg"]
+        except Exception:       # charged, not fatal: the search moves away from it
+            terms["failed"] += FAILED_SCENARIO_PENALTY
+            continue
+        lvp = run.rec[k0:run.samples_done, Ch.LVP]
+        snr = 10.0 * math.log10(float(np.mean(lvp * lvp)))
+        terms["sae"] += math.log(max(sae, 1e-9) / targets.pid_sae_mean[s]) ** 2
+        terms["snr"] += weight_snr * (snr - targets.snr_db[s]) ** 2
+    return terms
+
+
+def nominal_objective(z, names, base_values: dict, config: dict, targets: Targets,
+                      weight_snr: float) -> float:
+    """``J_1`` (module docstring): the sum of :func:`nominal_terms`."""
+    return float(sum(nominal_terms(z, names, base_values, config, targets,
+                                   weight_snr).values()))
+
+
+def _call(job):
+    func, x = job
+    return func(x)
+
+
+class _JobMap:
+    """scipy's map-like ``workers`` over :func:`run_jobs` (local processes or Dask), so the
+    global search runs where every other vadlab job runs."""
+
+    def __init__(self, workers=None, scheduler=None):
+        self.workers, self.scheduler = workers, scheduler
+
+    def __call__(self, func, iterable):
+        jobs = [(func, np.asarray(x)) for x in iterable]
+        out = [None] * len(jobs)
+        for k, v in run_jobs(_call, jobs, workers=self.workers, scheduler=self.scheduler):
+            out[k] = v
+        return out
 
 
 def loss(summary: dict, targets: Targets, settings: CalibrationSettings,
@@ -196,7 +292,7 @@ def loss(summary: dict, targets: Targets, settings: CalibrationSettings,
         r = summary[s]
         if not (r["n"] >= 2 and np.isfinite(r["sae_mean"]) and r["sae_mean"] > 0):
             residuals[s] = {"log_mean": math.nan, "log_cv": math.nan, "snr_db": math.nan}
-            total += 25.0   # a scenario without usable runs: as bad as a factor e^5 off
+            total += FAILED_SCENARIO_PENALTY
             continue
         lm = math.log(r["sae_mean"] / targets.pid_sae_mean[s])
         cv = r["sae_std"] / r["sae_mean"]
@@ -220,6 +316,8 @@ class CalibrationResult:
     settings: CalibrationSettings
     message: str
     wall_s: float
+    #: ``global`` only: the differential evolution's best point, objective and size.
+    global_search: dict = field(default_factory=dict)
 
 
 def nominal_snr(params: ParameterSet, protocol) -> dict:
@@ -300,6 +398,10 @@ def calibrate(settings: CalibrationSettings = CalibrationSettings(), workers=Non
     x0 = np.log([settings.start.get(n, base[n]) for n in names])
     x0 = np.clip(x0, lo, hi)
     evaluations = []
+    global_search = {}
+    if settings.method == "global":
+        x0, global_search = _global_search(settings, targets, base, names, lo, hi, x0,
+                                           workers, scheduler, progress)
 
     def objective(z):
         z = np.clip(z, lo, hi)
@@ -329,7 +431,34 @@ def calibrate(settings: CalibrationSettings = CalibrationSettings(), workers=Non
                              summary=best["summary"], residuals=best["residuals"],
                              checks=clinical_checks(hemo), hemodynamics=hemo,
                              evaluations=evaluations, settings=settings,
-                             message=str(opt.message), wall_s=time.perf_counter() - t0)
+                             message=str(opt.message), wall_s=time.perf_counter() - t0,
+                             global_search=global_search)
+
+
+def _global_search(settings, targets, base, names, lo, hi, x0, workers, scheduler, progress):
+    """The ``global`` method's first stage: differential evolution on the nominal patient."""
+    t0 = time.perf_counter()
+    generation = [0]
+
+    def report(xk, convergence=None):
+        generation[0] += 1
+        if progress:
+            progress(f"generation {generation[0]}",
+                     {n: float(np.exp(v)) for n, v in zip(names, xk)}, math.nan)
+
+    args = (tuple(names), base.as_dict(), settings.config.as_dict(), targets,
+            settings.weight_snr)
+    opt = differential_evolution(nominal_objective, list(zip(lo, hi)), args=args,
+                                 maxiter=settings.generations, popsize=settings.population,
+                                 seed=settings.seed, init="sobol", polish=False, tol=0.0,
+                                 updating="deferred", x0=x0,
+                                 workers=_JobMap(workers, scheduler), callback=report)
+    best = {n: float(np.exp(v)) for n, v in zip(names, opt.x)}
+    return np.clip(opt.x, lo, hi), {"values": best, "objective": float(opt.fun),
+                                    "evaluations": int(opt.nfev),
+                                    "generations": settings.generations,
+                                    "population": settings.population,
+                                    "wall_s": time.perf_counter() - t0}
 
 
 def _simplex(x0, lo, hi):
@@ -353,7 +482,9 @@ def write_preset(result: CalibrationResult, path, name: str = "lvad", command: s
                      f"({s.lvedp_target_mmHg:g} mmHg)"}
     for n, v in result.values.items():
         how = (why.get(n, "fitted") if s.method == "snr"
-               else "fitted to Table V's PID column and Table IV's SNR")
+               else "fitted to Table V's PID column and Table IV's SNR"
+               + (" (global search on the nominal patient, then the calibration cohort)"
+                  if s.method == "global" else ""))
         entries[n] = {"value": round(v, 6), "unit": ParameterSet.unit(n),
                       "source": f"vadlab calibrate --method {s.method} on "
                                 f"{_dt.date.today().isoformat()}: {how} (docs/model.md)"}
@@ -361,19 +492,28 @@ def write_preset(result: CalibrationResult, path, name: str = "lvad", command: s
     summary = {sc: {k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()}
                for sc, r in result.summary.items()}
     doc = {"name": name,
-           "description": "LVAD patient: Table I with a failing left ventricle calibrated to "
-                          "the paper's own figures (vadlab calibrate; Table V validated)",
+           "description": "LVAD patient: Table I calibrated to the paper's own figures "
+                          f"(vadlab calibrate --method {s.method}: "
+                          + ", ".join(result.values) + "; Table V "
+                          + ("validated)" if s.method == "snr" else "fitted)"),
            "inherits": s.base_preset,
            "parameters": entries,
            "calibration": {"command": command, "parameters": list(s.parameters),
                            "bounds": {k: list(v) for k, v in s.bounds.items()},
                            "patients_per_scenario": s.patients, "seed": s.seed,
+                           "method": s.method,
                            "weight_cv": s.weight_cv, "weight_snr": s.weight_snr,
                            "objective": round(result.objective, 6),
                            "evaluations": len(result.evaluations),
                            "optimizer": result.message,
                            "summary": summary, "residuals": residuals,
                            "clinical_checks": {k: v["ok"] for k, v in result.checks.items()}}}
+    if result.global_search:
+        g = result.global_search
+        doc["calibration"]["global_search"] = {
+            "generations": g["generations"], "population": g["population"],
+            "evaluations": g["evaluations"], "objective_nominal": round(g["objective"], 6),
+            "best": {k: round(v, 6) for k, v in g["values"].items()}}
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_bytes(tomli_w.dumps(doc).encode())
@@ -381,5 +521,6 @@ def write_preset(result: CalibrationResult, path, name: str = "lvad", command: s
     return path
 
 
-__all__ = ["CALIBRATION_SEED", "CalibrationResult", "CalibrationSettings", "Targets",
-           "calibrate", "evaluate", "loss", "write_preset"]
+__all__ = ["CALIBRATION_SEED", "METHODS", "METHOD_DEFAULTS", "CalibrationResult", "CalibrationSettings", "Targets",
+           "calibrate", "evaluate", "loss", "nominal_objective", "nominal_terms",
+           "write_preset"]
