@@ -236,6 +236,9 @@ def _detect_eval(args, scenarios, protocol, settings, out, preset) -> int:
           f"(after the true onset {allrow['onset_latency_ms_mean']:.2f} +- {allrow['onset_latency_ms_std']:.2f} ms), "
           f"{allrow['detection_rate']:.2%} of {int(allrow['beats'])} beats found, "
           f"{allrow['false_rate']:.2%} false detections")
+    if allrow["failed_simulations"]:
+        print(f"{int(allrow['failed_simulations'])} patient run(s) failed (circulation collapsed) "
+              f"and are left out; failed_simulations in table4.csv says where")
     print(f"wrote {out / 'table4.csv'}, {out / 'table4_comparison.csv'} and {out / 'fig3_detection.png'}")
     return 0
 

@@ -4,7 +4,7 @@ Protocol (paper §II.B, §II.E and §III.A):
 
 * virtual patients: ``make_patient(ParameterSet.preset(preset), seed, scenario, i,
   PatientParameterSets.paper())``, i.e. the parameters of Table III drawn uniformly within
-  +/- 20 % of the nominal ``preset`` (default: the study's, ``paper``), seeded per (seed,
+  +/- 20 % of the nominal ``preset`` (default: the study's, ``lvad``), seeded per (seed,
   scenario, patient).  With the same ``seed`` and preset these are the same patients as
   the control study;
 * constant pump speed 2400 rpm, 300 s per run, scenario onset at 150 s, 200 Hz.  The speed
@@ -61,7 +61,7 @@ from matplotlib.figure import (
 from vadlab.cohort.patients import PatientParameterSets, make_patient
 from vadlab.engine.kernels import Beat
 from vadlab.engine.simulation import simulate
-from vadlab.errors import InputError
+from vadlab.errors import InputError, SimulationError
 from vadlab.experiments.execution import check_workers, run_jobs
 from vadlab.experiments.noise import DETECTOR_EVALUATION, sensor_noise
 from vadlab.model.parameters import PRESETS, ParameterSet
@@ -121,6 +121,7 @@ EXTRA_COLUMNS = (
     "suction_missed",
     "suction_false_detections",
     "suction_simulations",
+    "failed_simulations",
 )
 """Columns after :data:`TABLE4_COLUMNS`."""
 
@@ -128,7 +129,7 @@ NOISE_STREAM = DETECTOR_EVALUATION
 """Random stream of the detection-evaluation noise (the registry's ``DETECTOR_EVALUATION``)."""
 
 DEFAULT_PRESET = StudyConfig.preset
-"""Nominal parameter set of the evaluation cohort: the study's default (``paper``)."""
+"""Nominal parameter set of the evaluation cohort: the study's default (``lvad``)."""
 
 ALL = "all"
 
@@ -378,9 +379,16 @@ def _check_scenarios(scenarios) -> list[str]:
 
 
 def _eval_job(job):
-    """One patient: simulate once, score every noise level (module level: picklable)."""
+    """One patient: simulate once, score every noise level (module level: picklable).
+
+    ``None`` if the patient's open-loop run fails (a draw whose circulation collapses, e.g.
+    a -20 % blood volume with +20 % unstressed venous volume): it is counted in
+    ``failed_simulations`` and left out of the scores, never fatal to the evaluation."""
     seed, scenario, patient, noise_variances, settings, protocol, preset = job
-    rec = patient_recording(seed, scenario, patient, protocol, preset)
+    try:
+        rec = patient_recording(seed, scenario, patient, protocol, preset)
+    except SimulationError:
+        return None
     unit = patient_noise(rec, 1.0)
     return [score_recording(rec, settings, v, protocol, unit) for v in noise_variances]
 
@@ -453,7 +461,7 @@ def evaluate_detector(patients: int = 100, scenarios=None, noise_variances=(0, 1
         Address of a Dask scheduler (``tcp://host:port``): the patients run there
         (:func:`vadlab.experiments.execution.run_jobs`); results do not depend on it.
     preset : str
-        Nominal parameter set of the patients (default: the study's, ``paper``).
+        Nominal parameter set of the patients (default: the study's, ``lvad``).
 
     Returns
     -------
@@ -496,16 +504,21 @@ def evaluate_detector(patients: int = 100, scenarios=None, noise_variances=(0, 1
     rows = []
     everything: list[RecordingScore] = []
     for sc in names:
-        per = [r for j, r in zip(jobs, results) if j[1] == sc]
+        per = [r for j, r in zip(jobs, results) if j[1] == sc and r is not None]
+        failed = sum(r is None for j, r in zip(jobs, results) if j[1] == sc)
         for k, v in enumerate(levels):
             scores = [r[k] for r in per]
             everything.extend(scores)
-            rows.append({"scenario": sc, "noise_variance": v, **_summary(scores)})
+            rows.append({"scenario": sc, "noise_variance": v, **_summary(scores),
+                         "failed_simulations": failed})
+    done = [r for r in results if r is not None]
     overall = _summary(everything)
     overall["snr_db_mean"] = math.nan
-    overall["simulations"] = len(jobs)
-    overall["beats_per_simulation"] = overall["beats"] / (len(jobs) * len(levels))
-    overall["suction_simulations"] = int(sum(r[0].suction_beats > 0 for r in results))
+    overall["simulations"] = len(done)
+    overall["beats_per_simulation"] = (overall["beats"] / (len(done) * len(levels))
+                                       if done else math.nan)
+    overall["suction_simulations"] = int(sum(r[0].suction_beats > 0 for r in done))
+    overall["failed_simulations"] = len(results) - len(done)
     rows.append({"scenario": ALL, "noise_variance": math.nan, **overall})
     df = pd.DataFrame(rows)
     return df[list(TABLE4_COLUMNS + EXTRA_COLUMNS)]

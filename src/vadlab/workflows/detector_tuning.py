@@ -39,7 +39,7 @@ import pandas as pd
 import scipy.signal
 import tomli_w
 
-from vadlab.errors import InputError
+from vadlab.errors import InputError, SimulationError
 from vadlab.experiments.execution import check_workers, run_all
 from vadlab.io import write_text
 from vadlab.sensing.detector import DetectorSettings
@@ -139,9 +139,12 @@ def _sums(score) -> np.ndarray:
 def _tune_job(job):
     """One training patient: simulate once, every candidate x noise level -> sums."""
     seed, scenario, patient, candidates, levels, protocol = job
-    rec = patient_recording(seed, scenario, patient, protocol)
+    out = np.zeros((len(candidates), len(levels), 11))
+    try:
+        rec = patient_recording(seed, scenario, patient, protocol)
+    except SimulationError:     # a collapsing draw adds nothing (as in detect-eval)
+        return out
     unit = patient_noise(rec, 1.0)
-    out = np.empty((len(candidates), len(levels), 11))
     for c, st in enumerate(candidates):
         for k, v in enumerate(levels):
             out[c, k] = _sums(score_recording(rec, st, v, protocol, unit))

@@ -10,9 +10,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vadlab.errors import InputError
+from vadlab.errors import InputError, SimulationError
 from vadlab.experiments import noise
 from vadlab.sensing import DetectorSettings, default_detector_settings
+from vadlab.workflows import detector_eval
 from vadlab.workflows.detector_eval import (
     EXTRA_COLUMNS,
     NOISE_STREAM,
@@ -104,6 +105,25 @@ def test_duration_parameter_and_seed():
     b = evaluate_detector(1, ["postural"], [2], seed=4, duration_s=12.0)
     assert a.loc[0, "beats"] < 12 and a.loc[0, "beats"] >= 5
     assert a.loc[0, "accuracy_mmHg_mean"] != b.loc[0, "accuracy_mmHg_mean"]
+
+
+def test_a_patient_whose_run_fails_is_counted_not_fatal(monkeypatch):
+    """A draw whose open-loop circulation collapses (SimulationError) is left out of the
+    scores and counted in failed_simulations; the evaluation goes on."""
+    real = detector_eval.patient_recording
+
+    def flaky(seed, scenario, patient, *args, **kwargs):
+        if patient == 1:
+            raise SimulationError("simulation diverged (test)")
+        return real(seed, scenario, patient, *args, **kwargs)
+
+    monkeypatch.setattr(detector_eval, "patient_recording", flaky)
+    t = evaluate_detector(2, ["postural"], [0], seed=3, workers=1, duration_s=12.0)
+    one = evaluate_detector(1, ["postural"], [0], seed=3, workers=1, duration_s=12.0)
+    row, all_ = t.iloc[0], t.iloc[-1]
+    assert row["failed_simulations"] == 1 and row["simulations"] == 1
+    assert all_["failed_simulations"] == 1 and all_["simulations"] == 1
+    assert row["beats"] == one.iloc[0]["beats"] and one.iloc[0]["failed_simulations"] == 0
 
 
 @pytest.mark.parametrize("kwargs, field", [
