@@ -231,6 +231,26 @@ def test_sobol_on_ishigami_matches_analytic_indices():
     assert len(second) == 3
 
 
+def test_sobol_leaves_out_the_blocks_of_failed_runs():
+    """A failed run removes its base sample's block of the design; the indices rest on the
+    complete blocks, still close to the analytic Ishigami values, and say how many."""
+    def flaky(X):
+        y = ishigami(X)
+        y[::97] = np.nan                               # about 1 % of the runs fail
+        return y
+    first, second = sa.sobol_indices(["x1", "x2", "x3"], flaky, [(-np.pi, np.pi)] * 3,
+                                     samples=2048, second_order=True, seed=2)
+    n_runs = 2048 * (2 * 3 + 2)
+    failed = len(range(0, n_runs, 97))
+    assert (first["failed_runs"] == failed).all()
+    used = int(first["base_samples_used"].iloc[0])
+    assert 2048 - failed <= used < 2048
+    first = first.set_index("parameter")
+    np.testing.assert_allclose(first["S1"], [0.3139, 0.4424, 0.0], atol=0.05)
+    np.testing.assert_allclose(first["ST"], [0.5576, 0.4424, 0.2437], atol=0.05)
+    assert len(second) == 3 and np.isfinite(second["S2"]).all()
+
+
 def test_sobol_without_second_order_and_salib_errors():
     first, second = sa.sobol_indices(["x1", "x2", "x3"], ishigami, [(-np.pi, np.pi)] * 3,
                                      samples=256, second_order=False)

@@ -148,7 +148,8 @@ def run_sobol(options: SensitivityOptions, workers: int | None = None,
     -------
     SensitivityResult
         ``table``: ``sobol.csv``, :data:`SOBOL_COLUMNS`, then ``rank`` (by ST),
-        ``sae_nominal``, ``failed_runs``; ``second_order``: second-order indices
+        ``sae_nominal``, ``failed_runs``, ``base_samples_used`` (the complete blocks of
+        the design the indices rest on; :func:`sobol_indices`); ``second_order``: second-order indices
         (``sobol_s2.csv``); ``runs``: every sample, the factors and the SAE / status of
         each scenario.
     """
@@ -159,7 +160,7 @@ def run_sobol(options: SensitivityOptions, workers: int | None = None,
     df["sae_nominal"] = df["scenario"].map(dict(zip(options.scenarios, objective.nominal)))
     df["significant"] = is_significant(df["ST"].to_numpy(), SOBOL_ST_THRESHOLD)
     df = _add_rank(df, "ST")
-    cols = list(SOBOL_COLUMNS) + ["rank", "sae_nominal", "failed_runs"]
+    cols = list(SOBOL_COLUMNS) + ["rank", "sae_nominal", "failed_runs", "base_samples_used"]
     return SensitivityResult(options, df[cols], objective.runs, objective.evaluation,
                              second_order=second)
 

@@ -142,7 +142,11 @@ def sobol_indices(names: Sequence[str], evaluate: Callable[[np.ndarray], np.ndar
     -------
     first_total : DataFrame
         ``scenario``, ``parameter``, ``S1``, ``S1_conf``, ``ST``, ``ST_conf`` (95 %),
-        ``failed_runs``.
+        ``failed_runs``, ``base_samples_used``.  A failed (NaN) run takes its base
+        sample's whole block of the design (2D + 2, or D + 2, runs) out of that output's
+        analysis, as a failed trajectory does for Morris: Saltelli's estimators average
+        over base samples, so the indices rest on the ``base_samples_used`` complete
+        blocks (NaN only if fewer than two are left).
     second : DataFrame
         ``scenario``, ``parameter_i``, ``parameter_j``, ``S2``, ``S2_conf`` (empty
         without ``second_order``).
@@ -155,21 +159,25 @@ def sobol_indices(names: Sequence[str], evaluate: Callable[[np.ndarray], np.ndar
     Y, labels = _outputs(evaluate(X), outputs)
     frames, pairs = [], []
     names = list(names)
+    block = 2 * len(names) + 2 if second_order else len(names) + 2
     for j, label in enumerate(labels):
         y = Y[:, j]
         failed = int((~np.isfinite(y)).sum())
-        if failed:
+        blocks = y.reshape(-1, block)
+        ok = np.all(np.isfinite(blocks), axis=1)
+        if ok.sum() < 2:
             nan = np.full(len(names), np.nan)
             res = {"S1": nan, "S1_conf": nan, "ST": nan, "ST_conf": nan}
         else:
+            kept = blocks[ok].ravel()
             res = _salib(lambda: sobol_analyze.analyze(
-                problem, y, calc_second_order=second_order, num_resamples=num_resamples,
+                problem, kept, calc_second_order=second_order, num_resamples=num_resamples,
                 conf_level=0.95, seed=seed), "sobol")
         frames.append(pd.DataFrame({
             "scenario": label, "parameter": names,
             **{k: np.asarray(res[k], float) for k in ("S1", "S1_conf", "ST", "ST_conf")},
-            "failed_runs": failed}))
-        if second_order and not failed:
+            "failed_runs": failed, "base_samples_used": int(ok.sum())}))
+        if second_order and ok.sum() >= 2:
             for a in range(len(names)):
                 for b in range(a + 1, len(names)):
                     pairs.append({"scenario": label, "parameter_i": names[a],
