@@ -116,7 +116,9 @@ def _controllers_in(names, preferred: Sequence[str] = ("mfac", "pid")) -> list[s
 
 
 def _label(scenario: str) -> str:
-    return scenario_label(scenario)
+    # the resistance units on a line of their own: two neighbouring boxes' labels collide
+    # at Fig. 5's width otherwise ("1300→2600 dyn·s·cm⁻⁵1300→600 ...")
+    return scenario_label(scenario).replace(" dyn·s·cm⁻⁵", "\ndyn·s·cm⁻⁵")
 
 
 def _no_data(ax, text: str = "no data") -> None:
@@ -321,7 +323,7 @@ def fig5_boxplots(results: pd.DataFrame, controllers: Sequence[str] = ("mfac", "
     axes[0].set_ylabel("SAE, eq. (9) (mmHg" + (", log scale)" if log else ")"))
     fig.suptitle("SAE per scenario and controller (Fig. 5 style)")
     fig.tight_layout()
-    fig.subplots_adjust(bottom=0.25 if k <= 2 else 0.34)
+    fig.subplots_adjust(bottom=0.28 if k <= 2 else 0.36)
     return fig
 
 

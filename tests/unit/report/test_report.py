@@ -325,7 +325,7 @@ def test_fig5_is_on_a_log_axis_with_units():
     assert all(ax.get_yscale() == "log" for ax in fig.axes)
     assert "mmHg" in fig.axes[0].get_ylabel()
     texts = [t.get_text() for ax in fig.axes for t in ax.texts]
-    assert "Rpa increase\n100→500 dyn·s·cm⁻⁵" in texts and "Rest to exercise\nHR 60→80 bpm" in texts
+    assert "Rpa increase\n100→500\ndyn·s·cm⁻⁵" in texts and "Rest to exercise\nHR 60→80 bpm" in texts
     zero = make_results()
     zero.loc[0, "sae_mmHg"] = 0.0  # a perfect run: no log axis possible, fall back to linear
     assert fig5_boxplots(zero).axes[0].get_yscale() == "linear"
