@@ -32,6 +32,15 @@ def test_hemodynamics_json_reports_the_lvad_checks(capsys):
     assert checks["ef_percent"]["ok"] is (data["ef_percent"] < 35.0)
 
 
+def test_default_preset_is_an_lvad_patient_at_2400_rpm(capsys):
+    """Issue #9's first acceptance line: the default patient meets every clinical LVAD
+    range at 2400 rpm (MAP 65-100, pump flow >= 3.5 L/min, LVEDP 3-15, no suction, EF < 35)."""
+    assert main(["hemodynamics", "--rpm", "2400", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert all(c["ok"] for c in data["lvad_checks"].values()), data["lvad_checks"]
+    assert 0.0 <= data["aortic_valve_open_fraction"] <= 1.0      # reported
+
+
 def test_simulate_writes_waveforms_and_figure(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["simulate", "--preset", "paper", "--scenario", "rsa-increase", "--rpm", "2400",

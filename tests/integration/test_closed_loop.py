@@ -23,8 +23,10 @@ def paper():
 
 @pytest.fixture(scope="module")
 def runs(paper):
-    # 300 s runs: 150 s after the exercise onset for the controllers to settle
-    protocol = Protocol(duration_s=300.0)
+    # 400 s runs: 250 s after the exercise onset for the controllers to settle (the paper's
+    # MFAC integrates slowly on the calibrated LVAD patient: 150 s after the onset it is
+    # still 0.7 mmHg off its set point, after 250 s 0.3 mmHg)
+    protocol = Protocol(duration_s=400.0)
     return {c: simulate(paper, "rest-exercise", controller=c, noise_variance=0.0,
                         protocol=protocol)
             for c in ("mfac", "pid", "constant")}
