@@ -521,6 +521,6 @@ def write_preset(result: CalibrationResult, path, name: str = "lvad", command: s
     return path
 
 
-__all__ = ["CALIBRATION_SEED", "METHODS", "METHOD_DEFAULTS", "CalibrationResult", "CalibrationSettings", "Targets",
-           "calibrate", "evaluate", "loss", "nominal_objective", "nominal_terms",
-           "write_preset"]
+__all__ = ["CALIBRATION_SEED", "METHODS", "METHOD_DEFAULTS", "CalibrationResult",
+           "CalibrationSettings", "Targets", "calibrate", "evaluate", "loss",
+           "nominal_objective", "nominal_terms", "write_preset"]
