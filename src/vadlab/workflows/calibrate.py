@@ -84,6 +84,7 @@ from vadlab.experiments.noise import sensor_noise
 from vadlab.experiments.trial import finish, score, start
 from vadlab.model.parameters import PARAMETER_SPECS, ParameterSet
 from vadlab.scenarios.scenario import PAPER_SCENARIOS, Scenario
+from vadlab.sensing.sensor import snr_db
 from vadlab.workflows.study.config import StudyConfig
 
 #: Seed of the calibration cohort (evaluation: 1, controller tuning: 1001).
@@ -176,6 +177,14 @@ class CalibrationSettings:
             raise InputError("population: must be >= 1")
 
 
+def _paper_pid_run(trunk, protocol) -> tuple[float, np.ndarray]:
+    """``trunk`` finished under the paper's PID: its SAE (eq. (9)) and the noise-free LV
+    pressure after the SNR start-up (the signal Table IV's SNR is taken from)."""
+    run = finish(trunk, create("pid-paper", update=protocol.update))
+    sae = score(run)["sae_mmHg"]
+    return sae, run.rec[int(SNR_STARTUP_S * 200.0):run.samples_done, Ch.LVP]
+
+
 def _patient_job(job: dict) -> dict:
     """One calibration patient under the paper's PID: SAE and the LVP mean square."""
     config = StudyConfig.from_dict(job["config"])
@@ -186,14 +195,11 @@ def _patient_job(job: dict) -> dict:
     try:
         cp = cohort_patient(base, job["seed"], scenario, i, PatientParameterSets.paper(),
                             config.protocol, noise, config.cohort)
-        run = finish(cp.trunk, create("pid-paper", update=config.protocol.update))
-        metrics = score(run)
+        sae, lvp = _paper_pid_run(cp.trunk, config.protocol)
     except Exception as exc:  # a failed patient is charged, not fatal (see _loss)
         return {"scenario": scenario, "patient": i, "sae": math.nan, "lvp_ms": math.nan,
                 "status": f"{type(exc).__name__}: {exc}"}
-    k0 = int(SNR_STARTUP_S * 200.0)
-    lvp = run.rec[k0:run.samples_done, Ch.LVP]
-    return {"scenario": scenario, "patient": i, "sae": metrics["sae_mmHg"],
+    return {"scenario": scenario, "patient": i, "sae": sae,
             "lvp_ms": float(np.mean(lvp * lvp)), "status": "ok",
             "attempts": cp.attempt}
 
@@ -239,17 +245,14 @@ def nominal_terms(z, names, base_values: dict, config: dict, targets: Targets,
     except Exception:           # a candidate that does not settle fails every check
         terms["clinical"] = CLINICAL_PENALTY * 5
     n = int(round(protocol.duration_s * 200.0))
-    k0 = int(SNR_STARTUP_S * 200.0)
     for s in PAPER_SCENARIOS:
         try:
-            run = finish(start(patient, Scenario.load(s), protocol, np.zeros(n)),
-                         create("pid-paper", update=protocol.update))
-            sae = score(run)["sae_mmHg"]
+            sae, lvp = _paper_pid_run(start(patient, Scenario.load(s), protocol, np.zeros(n)),
+                                      protocol)
         except Exception:       # charged, not fatal: the search moves away from it
             terms["failed"] += FAILED_SCENARIO_PENALTY
             continue
-        lvp = run.rec[k0:run.samples_done, Ch.LVP]
-        snr = 10.0 * math.log10(float(np.mean(lvp * lvp)))
+        snr = snr_db(lvp, 1.0)
         terms["sae"] += math.log(max(sae, 1e-9) / targets.pid_sae_mean[s]) ** 2
         terms["snr"] += weight_snr * (snr - targets.snr_db[s]) ** 2
     return terms
@@ -326,8 +329,7 @@ def nominal_snr(params: ParameterSet, protocol) -> dict:
     for s in PAPER_SCENARIOS:
         res = simulate(params, s, rpm=protocol.initial_speed_rpm, duration_s=protocol.duration_s,
                        onset_s=protocol.scenario_onset_s)
-        lvp = res.signal("lvp_mmHg")[int(SNR_STARTUP_S * res.fs):]
-        out[s] = float(10.0 * np.log10(np.mean(lvp * lvp)))
+        out[s] = snr_db(res.signal("lvp_mmHg")[int(SNR_STARTUP_S * res.fs):], 1.0)
     return out
 
 
