@@ -140,6 +140,22 @@ def test_calibrate_defaults_are_what_the_shipped_lvad_preset_was_fitted_with():
     assert CalibrationSettings(method="snr").parameters == ("Eeslvf", "Vtotal")
 
 
+@pytest.mark.parametrize("args, field", [
+    (["--start", "Eesrvf=abc"], "start"),
+    (["--start", "Eesrvf"], "start"),
+    (["--start", "Tc=1.0"], "start"),
+    (["--start", "Eesrvf=-0.3"], "start"),
+    (["--parameters", "Foo"], "parameters"),
+    (["--parameters", "Eesrvf", "--bounds", "Eesrvf=2:1"], "bounds"),
+])
+def test_calibrate_rejects_bad_input_in_one_line(args, field, tmp_path, capsys):
+    out = tmp_path / "p.toml"
+    assert main(["calibrate", *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"vadlab: error: {field}:")
+    assert not out.exists()
+
+
 def test_nominal_objective_charges_a_patient_outside_the_clinical_ranges():
     """An overfilled patient (LVEDP far above 15 mmHg at 2400 rpm) pays the clinical
     penalty; the calibrated LVAD patient does not."""

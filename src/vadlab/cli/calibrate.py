@@ -33,11 +33,23 @@ def _bounds(text: str) -> dict:
     return out
 
 
+def _start(text: str) -> dict:
+    out = {}
+    for item in text.split(","):
+        if not item.strip():
+            continue
+        try:
+            name, value = item.split("=")
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"start: expected NAME=VALUE[,...], got {item!r}") from None
+    return out
+
+
 def cmd_calibrate(args) -> int:
     names = tuple(p.strip() for p in (args.parameters or "").split(",") if p.strip())
     bounds = _bounds(args.bounds or "")
-    start = {k: float(v) for k, v in (item.split("=") for item in args.start.split(",")
-                                      if item.strip())} if args.start else {}
+    start = _start(args.start or "")
     settings = CalibrationSettings(parameters=names, bounds=bounds, start=start,
                                    base_preset=args.base, seed=args.seed,
                                    patients=args.patients,

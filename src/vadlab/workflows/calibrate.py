@@ -169,6 +169,11 @@ class CalibrationSettings:
             lo, hi = self.bounds[p]
             if not 0 < lo < hi:
                 raise InputError(f"bounds: {p} needs 0 < low < high, got {lo}, {hi}")
+        for p, v in self.start.items():
+            if p not in self.parameters:
+                raise InputError(f"start: {p!r} is not among the parameters fitted")
+            if not (math.isfinite(v) and v > 0):
+                raise InputError(f"start: {p} must be a positive number, got {v}")
         if self.patients < 1:
             raise InputError("patients: must be >= 1")
         if self.generations < 1:
