@@ -9,7 +9,6 @@ from pathlib import Path
 
 from vadlab.cli.common import add_model_option, non_negative_int, positive_int, require_model
 from vadlab.errors import InputError, show
-from vadlab.io import write_text
 from vadlab.workflows.calibrate import (
     CALIBRATION_SEED,
     METHOD_DEFAULTS,
@@ -59,10 +58,10 @@ def cmd_clinical(args) -> int:
     """``--method clinical``: the clinical patient (issue 20), written into ``--out`` (a
     copy of the ``clinical`` preset file whose fitted entries are replaced)."""
     spec = ClinicalSpec.load()
+    base = _data_preset_path(spec.base_preset)
     out = Path(args.out)
-    if out.resolve() != _data_preset_path(spec.base_preset).resolve():
-        out = check_preset_out(args.out)
-        write_text(out, _data_preset_path(spec.base_preset).read_text(encoding="utf-8"))
+    if out.resolve() != base.resolve():
+        out = check_preset_out(args.out)   # before the calibration; written once, after it
 
     def progress(i, values, j):
         vals = ", ".join(f"{k} {v:.4g}" for k, v in values.items())
@@ -73,7 +72,7 @@ def cmd_clinical(args) -> int:
     result = calibrate_clinical(spec, max_evaluations=args.max_evaluations,
                                 progress=progress)
     command = " ".join(shlex.quote(a) for a in ["vadlab"] + sys.argv[1:])
-    path = write_clinical_preset(result, out, command=command)
+    path = write_clinical_preset(result, out, command=command, template=base)
     print(json.dumps({"values": result.values, "objective": result.objective,
                       "terms": result.terms, "evaluations": result.evaluations,
                       "wall_s": round(result.wall_s, 1)}, indent=2))

@@ -199,11 +199,13 @@ def calibrate_clinical(spec: ClinicalSpec | None = None, max_evaluations: int | 
                                wall_s=time.perf_counter() - t0, spec=spec)
 
 
-def write_clinical_preset(result: ClinicalCalibration, path, command: str = "") -> Path:
-    """Write the fitted values into the preset file at ``path`` (its other entries and
-    comments kept): each fitted entry's value and source line are replaced."""
+def write_clinical_preset(result: ClinicalCalibration, path, command: str = "",
+                          template=None) -> Path:
+    """Write the fitted values into a preset file at ``path``, in one atomic write: the text
+    of ``template`` (default: ``path`` itself, fitted in place) with its other entries and
+    comments kept and each fitted entry's value and source line replaced."""
     path = Path(path)
-    text = path.read_text(encoding="utf-8")
+    text = Path(template if template is not None else path).read_text(encoding="utf-8")
     today = _dt.date.today().isoformat()
     for n, v in result.values.items():
         unit = ParameterSet.preset(result.spec.base_preset).unit(n)
