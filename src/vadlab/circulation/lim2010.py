@@ -342,27 +342,72 @@ def suction_target(p, v_lv):
 
 
 @jit_inline
+def atria_and_vessels(xs, x, ps, p, n, ea, pth, vusv):
+    """``(p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu)``: the pressures (mmHg) of the
+    eight compartments other than the ventricles, eqs. (1)-(2).
+
+    Reads state ``i`` at ``xs[x + i * n]`` and parameter ``k`` at ``ps[p + k * n]``: one
+    patient's arrays (``n`` = 1) or lane ``j`` of the lane buffer (``xs`` = ``ps`` = W,
+    ``x`` = xo * LANES + j, ``p`` = P * LANES + j, ``n`` = LANES).  ``vusv`` is the systemic
+    venous unstressed volume (a model may move it).  Shared by every kernel that needs these
+    pressures, here and in the models built on this one.
+    """
+    p_la = chamber_pressure(xs[x + St.V_LA * n], ea, ps[p + Par.EESLA * n],
+                            ps[p + Par.VDLA * n], ps[p + Par.P0LA * n],
+                            ps[p + Par.LAMBDA_LA * n], ps[p + Par.V0LA * n], pth)
+    p_ao = ps[p + Par.EAO * n] * (xs[x + St.V_AO * n] - ps[p + Par.VUAO * n]) + pth
+    p_sa = ps[p + Par.ESA * n] * (xs[x + St.V_SA * n] - ps[p + Par.VUSA * n])
+    p_sv = ps[p + Par.ESV * n] * (xs[x + St.V_SV * n] - vusv)
+    p_vc = ps[p + Par.EVC * n] * (xs[x + St.V_VC * n] - ps[p + Par.VUVC * n]) + pth
+    p_ra = chamber_pressure(xs[x + St.V_RA * n], ea, ps[p + Par.EESRA * n],
+                            ps[p + Par.VDRA * n], ps[p + Par.P0RA * n],
+                            ps[p + Par.LAMBDA_RA * n], ps[p + Par.V0RA * n], pth)
+    p_pa = ps[p + Par.EPA * n] * (xs[x + St.V_PA * n] - ps[p + Par.VUPA * n]) + pth
+    p_pu = ps[p + Par.EPU * n] * (xs[x + St.V_PU * n] - ps[p + Par.VUPU * n]) + pth
+    return p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu
+
+
+@jit_inline
+def ventricle_pressures(xs, x, ps, p, n, ev, pth, ees_lv):
+    """``(p_lv, p_rv)``: the ventricles' pressures (mmHg) of eq. (2), LV end-systolic
+    elastance ``ees_lv``; arrays and offsets as :func:`atria_and_vessels`."""
+    p_lv = chamber_pressure(xs[x + St.V_LV * n], ev, ees_lv, ps[p + Par.VDLVF * n],
+                            ps[p + Par.P0LVF * n], ps[p + Par.LAMBDA_LVF * n],
+                            ps[p + Par.V0LVF * n], pth)
+    p_rv = chamber_pressure(xs[x + St.V_RV * n], ev, ps[p + Par.EESRVF * n],
+                            ps[p + Par.VDRVF * n], ps[p + Par.P0RVF * n],
+                            ps[p + Par.LAMBDA_RVF * n], ps[p + Par.V0RVF * n], pth)
+    return p_lv, p_rv
+
+
+@jit_inline
+def store_taps(out, o, n, p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu):
+    """The ten compartment pressures into ``out[o + i * n]``, in :data:`COMPARTMENTS` order
+    (the model's taps)."""
+    out[o] = p_la
+    out[o + n] = p_lv
+    out[o + 2 * n] = p_ao
+    out[o + 3 * n] = p_sa
+    out[o + 4 * n] = p_sv
+    out[o + 5 * n] = p_vc
+    out[o + 6 * n] = p_ra
+    out[o + 7 * n] = p_rv
+    out[o + 8 * n] = p_pa
+    out[o + 9 * n] = p_pu
+
+
+@jit_inline
 def pressures(x, p, ev, ea, out, ees_lv_change=0.0):
     """Fill ``out[0:10]`` with the compartment pressures (mmHg) of state ``x``, eqs. (1)-(2).
 
     ``ees_lv_change`` is the input ``In.EES_LV_CHANGE`` (LV contractility scenarios).
     """
     pth = p[Par.PTHOR]
-    out[0] = chamber_pressure(x[St.V_LA], ea, p[Par.EESLA], p[Par.VDLA], p[Par.P0LA],
-                              p[Par.LAMBDA_LA], p[Par.V0LA], pth)
-    out[1] = chamber_pressure(x[St.V_LV], ev, p[Par.EESLVF] * (1.0 + ees_lv_change),
-                              p[Par.VDLVF], p[Par.P0LVF],
-                              p[Par.LAMBDA_LVF], p[Par.V0LVF], pth)
-    out[2] = p[Par.EAO] * (x[St.V_AO] - p[Par.VUAO]) + pth
-    out[3] = p[Par.ESA] * (x[St.V_SA] - p[Par.VUSA])
-    out[4] = p[Par.ESV] * (x[St.V_SV] - p[Par.VUSV])
-    out[5] = p[Par.EVC] * (x[St.V_VC] - p[Par.VUVC]) + pth
-    out[6] = chamber_pressure(x[St.V_RA], ea, p[Par.EESRA], p[Par.VDRA], p[Par.P0RA],
-                              p[Par.LAMBDA_RA], p[Par.V0RA], pth)
-    out[7] = chamber_pressure(x[St.V_RV], ev, p[Par.EESRVF], p[Par.VDRVF], p[Par.P0RVF],
-                              p[Par.LAMBDA_RVF], p[Par.V0RVF], pth)
-    out[8] = p[Par.EPA] * (x[St.V_PA] - p[Par.VUPA]) + pth
-    out[9] = p[Par.EPU] * (x[St.V_PU] - p[Par.VUPU]) + pth
+    p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu = atria_and_vessels(
+        x, 0, p, 0, 1, ea, pth, p[Par.VUSV])
+    p_lv, p_rv = ventricle_pressures(x, 0, p, 0, 1, ev, pth,
+                                     p[Par.EESLVF] * (1.0 + ees_lv_change))
+    store_taps(out, 0, 1, p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu)
 
 
 @jit_inline
@@ -445,6 +490,51 @@ def stage_prepare_lanes(W, xo, n, P, S):
 
 
 @jit_inline
+def circuit_lane(W, x, p, u, d, p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu,
+                 q_p, r_target, pump_on):
+    """The flows (4), the volume balances (5), the suction resistance's relaxation (6) and
+    the reservoir (7) of one lane from its ten compartment pressures: the derivatives of
+    lim2010's fourteen states into ``W[d + i * LANES]`` (``x``, ``p``, ``u``: the lane's
+    offsets of its state, parameter and input rows).  ``r_target`` is the suction
+    resistance the inlet relaxes towards.  Returns ``(q_pv, q_pu, r_suc)``: the pulmonary
+    valve's and the pulmonary veins' flows and the suction resistance.
+
+    Shared by :func:`rhs_lane` and the right-hand sides of the models built on this one, so
+    that these equations are written once.  Branch-free (selects).
+    """
+    L = LANES
+    q_mt = valve(p_la - p_lv, W[p + Dv.G_MT * L])
+    q_av = valve(p_lv - p_ao, W[p + Dv.G_AV * L])
+    q_sa = (p_sa - p_sv) * W[u + In.G_SA * L]
+    q_sv = (p_sv - p_vc) * W[p + Dv.G_SV * L]
+    q_vc = (p_vc - p_ra) * W[p + Dv.G_RA * L]
+    q_tc = valve(p_ra - p_rv, W[p + Dv.G_TC * L])
+    q_pv = valve(p_rv - p_pa, W[p + Dv.G_PV * L])
+    q_pu = (p_pu - p_la) * W[p + Dv.G_LA * L]
+    q_ao = W[x + St.Q_AO * L]
+    q_pa = W[x + St.Q_PA * L]
+    r_suc = W[x + St.R_SUC * L]
+    q_res = W[u + In.Q_RESERVOIR * L]
+    dr_suc = (r_target - r_suc) if pump_on else -r_suc
+
+    W[d + St.V_LA * L] = q_pu - q_mt
+    W[d + St.V_LV * L] = q_mt - q_av - q_p
+    W[d + St.V_AO * L] = q_av + q_p - q_ao
+    W[d + St.V_SA * L] = q_ao - q_sa
+    W[d + St.V_SV * L] = q_sa - q_sv
+    W[d + St.V_VC * L] = q_sv - q_vc
+    W[d + St.V_RA * L] = q_vc - q_tc + q_res
+    W[d + St.V_RV * L] = q_tc - q_pv
+    W[d + St.V_PA * L] = q_pv - q_pa
+    W[d + St.V_PU * L] = q_pa - q_pu
+    W[d + St.Q_AO * L] = (p_ao - p_sa - W[p + Par.RAO * L] * q_ao) * W[p + Dv.INV_LAO * L]
+    W[d + St.Q_PA * L] = (p_pa - p_pu - W[u + In.RPA * L] * q_pa) * W[p + Dv.INV_LPA * L]
+    W[d + St.R_SUC * L] = dr_suc * W[p + Dv.INV_TAU_SUC * L]
+    W[d + St.V_RES * L] = -q_res
+    return q_pv, q_pu, r_suc
+
+
+@jit_inline
 def rhs_lane(W, xo, ao, do, j, P, U, S, q_p, pump_on):
     """Time derivative of lane ``j``'s model states, eqs. (1)-(7); returns the pump's
     ``(inlet pressure, outlet pressure, inlet resistance)``: LV and aortic pressure and
@@ -461,58 +551,13 @@ def rhs_lane(W, xo, ao, do, j, P, U, S, q_p, pump_on):
     pth = W[p + Par.PTHOR * L]
     ev = W[ao * L + j]
     ea = W[(ao + 1) * L + j]
-    v_lv = W[x + St.V_LV * L]
-    p_la = chamber_pressure(W[x + St.V_LA * L], ea, W[p + Par.EESLA * L], W[p + Par.VDLA * L],
-                            W[p + Par.P0LA * L], W[p + Par.LAMBDA_LA * L], W[p + Par.V0LA * L],
-                            pth)
-    p_lv = chamber_pressure(v_lv, ev,
-                            W[p + Par.EESLVF * L] * (1.0 + W[u + In.EES_LV_CHANGE * L]),
-                            W[p + Par.VDLVF * L],
-                            W[p + Par.P0LVF * L], W[p + Par.LAMBDA_LVF * L],
-                            W[p + Par.V0LVF * L], pth)
-    p_ao = W[p + Par.EAO * L] * (W[x + St.V_AO * L] - W[p + Par.VUAO * L]) + pth
-    p_sa = W[p + Par.ESA * L] * (W[x + St.V_SA * L] - W[p + Par.VUSA * L])
-    p_sv = W[p + Par.ESV * L] * (W[x + St.V_SV * L] - W[p + Par.VUSV * L])
-    p_vc = W[p + Par.EVC * L] * (W[x + St.V_VC * L] - W[p + Par.VUVC * L]) + pth
-    p_ra = chamber_pressure(W[x + St.V_RA * L], ea, W[p + Par.EESRA * L], W[p + Par.VDRA * L],
-                            W[p + Par.P0RA * L], W[p + Par.LAMBDA_RA * L], W[p + Par.V0RA * L],
-                            pth)
-    p_rv = chamber_pressure(W[x + St.V_RV * L], ev, W[p + Par.EESRVF * L],
-                            W[p + Par.VDRVF * L], W[p + Par.P0RVF * L],
-                            W[p + Par.LAMBDA_RVF * L], W[p + Par.V0RVF * L], pth)
-    p_pa = W[p + Par.EPA * L] * (W[x + St.V_PA * L] - W[p + Par.VUPA * L]) + pth
-    p_pu = W[p + Par.EPU * L] * (W[x + St.V_PU * L] - W[p + Par.VUPU * L]) + pth
-
-    q_mt = valve(p_la - p_lv, W[p + Dv.G_MT * L])
-    q_av = valve(p_lv - p_ao, W[p + Dv.G_AV * L])
-    q_sa = (p_sa - p_sv) * W[u + In.G_SA * L]
-    q_sv = (p_sv - p_vc) * W[p + Dv.G_SV * L]
-    q_vc = (p_vc - p_ra) * W[p + Dv.G_RA * L]
-    q_tc = valve(p_ra - p_rv, W[p + Dv.G_TC * L])
-    q_pv = valve(p_rv - p_pa, W[p + Dv.G_PV * L])
-    q_pu = (p_pu - p_la) * W[p + Dv.G_LA * L]
-    q_ao = W[x + St.Q_AO * L]
-    q_pa = W[x + St.Q_PA * L]
-    r_suc = W[x + St.R_SUC * L]
-    q_res = W[u + In.Q_RESERVOIR * L]
-    r_target = W[(S + Ac.SUC_TARGET) * L + j]
-    dr_suc = (r_target - r_suc) if pump_on else -r_suc
-
-    d = do * L + j
-    W[d + St.V_LA * L] = q_pu - q_mt
-    W[d + St.V_LV * L] = q_mt - q_av - q_p
-    W[d + St.V_AO * L] = q_av + q_p - q_ao
-    W[d + St.V_SA * L] = q_ao - q_sa
-    W[d + St.V_SV * L] = q_sa - q_sv
-    W[d + St.V_VC * L] = q_sv - q_vc
-    W[d + St.V_RA * L] = q_vc - q_tc + q_res
-    W[d + St.V_RV * L] = q_tc - q_pv
-    W[d + St.V_PA * L] = q_pv - q_pa
-    W[d + St.V_PU * L] = q_pa - q_pu
-    W[d + St.Q_AO * L] = (p_ao - p_sa - W[p + Par.RAO * L] * q_ao) * W[p + Dv.INV_LAO * L]
-    W[d + St.Q_PA * L] = (p_pa - p_pu - W[u + In.RPA * L] * q_pa) * W[p + Dv.INV_LPA * L]
-    W[d + St.R_SUC * L] = dr_suc * W[p + Dv.INV_TAU_SUC * L]
-    W[d + St.V_RES * L] = -q_res
+    p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu = atria_and_vessels(
+        W, x, W, p, L, ea, pth, W[p + Par.VUSV * L])
+    p_lv, p_rv = ventricle_pressures(
+        W, x, W, p, L, ev, pth, W[p + Par.EESLVF * L] * (1.0 + W[u + In.EES_LV_CHANGE * L]))
+    _, _, r_suc = circuit_lane(W, x, p, u, do * L + j, p_la, p_lv, p_ao, p_sa, p_sv, p_vc,
+                               p_ra, p_rv, p_pa, p_pu, q_p, W[(S + Ac.SUC_TARGET) * L + j],
+                               pump_on)
     return p_lv, p_ao, r_suc
 
 
@@ -523,30 +568,15 @@ def sample_taps_lane(W, xo, ao, j, P, U, T):
     L = LANES
     x = xo * L + j
     p = P * L + j
-    o = T * L + j
+    u = U * L + j
     pth = W[p + Par.PTHOR * L]
     ev = W[ao * L + j]
     ea = W[(ao + 1) * L + j]
-    W[o] = chamber_pressure(W[x + St.V_LA * L], ea, W[p + Par.EESLA * L], W[p + Par.VDLA * L],
-                            W[p + Par.P0LA * L], W[p + Par.LAMBDA_LA * L],
-                            W[p + Par.V0LA * L], pth)
-    u = U * L + j
-    W[o + L] = chamber_pressure(W[x + St.V_LV * L], ev,
-                                W[p + Par.EESLVF * L] * (1.0 + W[u + In.EES_LV_CHANGE * L]),
-                                W[p + Par.VDLVF * L], W[p + Par.P0LVF * L],
-                                W[p + Par.LAMBDA_LVF * L], W[p + Par.V0LVF * L], pth)
-    W[o + 2 * L] = W[p + Par.EAO * L] * (W[x + St.V_AO * L] - W[p + Par.VUAO * L]) + pth
-    W[o + 3 * L] = W[p + Par.ESA * L] * (W[x + St.V_SA * L] - W[p + Par.VUSA * L])
-    W[o + 4 * L] = W[p + Par.ESV * L] * (W[x + St.V_SV * L] - W[p + Par.VUSV * L])
-    W[o + 5 * L] = W[p + Par.EVC * L] * (W[x + St.V_VC * L] - W[p + Par.VUVC * L]) + pth
-    W[o + 6 * L] = chamber_pressure(W[x + St.V_RA * L], ea, W[p + Par.EESRA * L],
-                                    W[p + Par.VDRA * L], W[p + Par.P0RA * L],
-                                    W[p + Par.LAMBDA_RA * L], W[p + Par.V0RA * L], pth)
-    W[o + 7 * L] = chamber_pressure(W[x + St.V_RV * L], ev, W[p + Par.EESRVF * L],
-                                    W[p + Par.VDRVF * L], W[p + Par.P0RVF * L],
-                                    W[p + Par.LAMBDA_RVF * L], W[p + Par.V0RVF * L], pth)
-    W[o + 8 * L] = W[p + Par.EPA * L] * (W[x + St.V_PA * L] - W[p + Par.VUPA * L]) + pth
-    W[o + 9 * L] = W[p + Par.EPU * L] * (W[x + St.V_PU * L] - W[p + Par.VUPU * L]) + pth
+    p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu = atria_and_vessels(
+        W, x, W, p, L, ea, pth, W[p + Par.VUSV * L])
+    p_lv, p_rv = ventricle_pressures(
+        W, x, W, p, L, ev, pth, W[p + Par.EESLVF * L] * (1.0 + W[u + In.EES_LV_CHANGE * L]))
+    store_taps(W, T * L + j, L, p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu)
 
 
 @jit_inline
@@ -695,11 +725,17 @@ class Lim2010(CirculationModel):
         return out
 
     @classmethod
+    def inertial_rates(cls, values: Mapping[str, float], inputs: np.ndarray
+                       ) -> tuple[float, float]:
+        """``(aortic, pulmonary)``: the inertial modes' rates R/L (1/s) of (4), the
+        pulmonary one at the largest Rpa of the run."""
+        return (values["Rao"] / values["Lao"],
+                float(inputs[:, In.RPA].max()) / values["Lpa"])
+
+    @classmethod
     def fastest_rate(cls, values: Mapping[str, float], inputs: np.ndarray) -> float:
-        """The aortic and pulmonary inertial modes: R/L (the pulmonary one at the largest
-        Rpa of the run)."""
-        return max(values["Rao"] / values["Lao"],
-                   float(inputs[:, In.RPA].max()) / values["Lpa"])
+        """The aortic and pulmonary inertial modes (:meth:`inertial_rates`)."""
+        return max(cls.inertial_rates(values, inputs))
 
     @classmethod
     def inlet_resistance_max(cls, values: Mapping[str, float]) -> float:
