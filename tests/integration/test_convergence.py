@@ -36,6 +36,15 @@ def test_default_settings_are_accurate_at_the_highest_pulmonary_resistance():
     assert _compare(p, 10) < 5e-3
 
 
+def test_clinical_patient_with_the_implicit_pulmonary_branch_matches_reference():
+    # lim2010-reflex's (17) at the default 1 ms step (5 substeps; the explicit branch needs
+    # 8 at this Rpa), septum and pressure-triggered suction on; the baroreflex off (the
+    # reference integrates the ODE only, the reflex is a per-sample memory)
+    p = ParameterSet.preset("clinical").replace(baroreflex=0.0)
+    assert _compare(p) < 5e-3
+    assert _compare(p.replace(pulmonary_implicit=0.0)) < 5e-3
+
+
 def test_half_the_step_changes_little():
     p = ParameterSet.preset("paper")
     assert _compare(p, 5) < 5e-3 and _compare(p, 10) < 5e-3

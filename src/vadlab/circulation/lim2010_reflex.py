@@ -11,8 +11,12 @@ the compiled arithmetic could move the paper's bits.  As a block that subclasses
 ``lim2010`` (it reuses ``lim2010``'s kernels wherever nothing changes, and keeps
 ``lim2010``'s parameter, state, input and scratch layouts as the leading part of its own,
 so those kernels read its arrays unchanged) the paper's model stays exactly what it was,
-and with its three switches off this model gives ``lim2010``'s numbers bit for bit
-(``tests/unit/model/test_lim2010_reflex.py``).
+and with its switches off this model gives ``lim2010``'s numbers bit for bit
+(``tests/unit/model/test_lim2010_reflex.py``).  Its right-hand side is ``lim2010``'s
+circuit (:func:`vadlab.circulation.lim2010.circuit_lane`: flows, balances, suction
+relaxation, reservoir) and pressures (:func:`vadlab.circulation.lim2010.atria_and_vessels`)
+with this model's ventricles, venous unstressed volume, suction target and pulmonary branch
+put in: equations (1)-(7) are written once, in ``lim2010``.
 
 Governing equations
 -------------------
@@ -23,7 +27,9 @@ parameter of the preset file (1 on, 0 off):
 ``suction_pressure`` -- (11) replaces the volume-triggered suction target of (6);
 ``baroreflex`` -- (12)-(16) set, once per 200 Hz sample, the heart period, the LV and RV
 end-systolic elastances, the systemic resistance ``Rsa`` and the systemic venous unstressed
-volume ``Vusv`` that (1)-(3) use.
+volume ``Vusv`` that (1)-(3) use;
+``pulmonary_implicit`` -- a solver switch, not physiology: (17) takes the pulmonary
+inertial branch of (4) over the integrator step.
 
 (8) *Septum and free walls* (Smith, Chase, Nokes, Shaw & Wake 2004, Med Eng Phys
 26:131-139, their eqs. 9-17): the septum's volume :math:`V_{spt}` shifts volume between the
@@ -123,6 +129,26 @@ own values as Ursino's effector scales his own from the set point,
 ``baro_period_max``).  A patient whose sensed pressure sits at :math:`P_n` has exactly its
 preset's values; ``baro_pn`` is its baroreflex set point.
 
+(17) *The pulmonary inertial branch over the step* (numerical).  The branch's mode,
+:math:`-R_{pa}/L_{pa}` (3600 1/s at the ``clinical`` patient's Rpa of 0.277 mmHg s/mL), is
+outside the explicit integrator's stability region at the 1 ms step; taken explicitly it
+makes the engine refine the step (8 substeps instead of 5: 1.6 times the cost of a run).
+With the switch on, the flow's rate is that of backward Euler on its resistive term with
+the pressure difference carried to the end of the step by its rate (linearly implicit, as
+``simaan2009`` takes its aortic valve; ``h`` the step, ``S_STEP``):
+
+.. math:: \dot Q_{pa} = \frac{P_{pa} - P_{pu} - R_{pa} Q_{pa} + h\,(\dot P_{pa} - \dot P_{pu})}
+                            {L_{pa} + h R_{pa}},\qquad
+          \dot P_{pa} = E_{pa}(Q_{pv} - Q_{pa}),\quad \dot P_{pu} = E_{pu}(Q_{pa} - Q_{pu}).
+
+At :math:`h = 0` it is (4); :math:`h` times its rate stays below 1 at any step (stable), its
+equilibria are (4)'s, and on the slow manifold it lags the quasi-steady flow
+:math:`\Delta P/R_{pa}` by (4)'s own :math:`L_{pa}/R_{pa}` to first order (the
+:math:`h\dot P` term puts back what :math:`hR_{pa}` adds to the inertance), so the
+difference from (4) is of the order of :math:`h L_{pa}/R_{pa}` times the flow's second
+derivative; ``tests/integration/test_convergence.py`` bounds it against a solve_ivp
+reference.  Off, the branch is (4) exactly (lim2010's bits).
+
 State vector: ``lim2010``'s fourteen states, then the septal volume's warm start (mL).
 Memory (:mod:`vadlab.blocks.kernel_defaults`): the afferent filter, the five activities,
 the delay line's write position and the delay lines of the sympathetic and vagal firing.
@@ -141,7 +167,6 @@ from vadlab.circulation import lim2010 as base
 from vadlab.circulation.lim2010 import (  # noqa: F401  (kernels reused unchanged)
     IN_HEART_PERIOD,
     N_ACT,
-    N_SCRATCH,
     N_TAPS,
     N_VOLUMES,
     TAP_P_AO,
@@ -156,11 +181,11 @@ from vadlab.circulation.lim2010 import (  # noqa: F401  (kernels reused unchange
     St,
     activations,
     activations_lane,
-    begin_sample_lane,
-    chamber_pressure,
+    atria_and_vessels,
+    circuit_lane,
     record,
+    store_taps,
     suction_law,
-    valve,
 )
 from vadlab.errors import InputError
 
@@ -169,7 +194,7 @@ SEPTUM_TRACKING_RATE = 1000.0
 #: Capacity of each delay line (samples): 10 s at 200 Hz.
 HISTORY = 2048
 
-_SWITCHES = ("baroreflex", "interdependence", "suction_pressure")
+_SWITCHES = ("baroreflex", "interdependence", "suction_pressure", "pulmonary_implicit")
 
 _OWN = [
     ParameterSpec("baroreflex", "1", "Switch: Ursino 1998 carotid baroreflex on (1) or off (0)",
@@ -179,6 +204,10 @@ _OWN = [
                   positive=False),
     ParameterSpec("suction_pressure", "1",
                   "Switch: pressure-triggered suction (1) or lim2010's volume law (0)",
+                  positive=False),
+    ParameterSpec("pulmonary_implicit", "1",
+                  "Solver switch: the pulmonary inertial branch taken linearly implicitly "
+                  "over the integrator step (1) or explicitly as in lim2010 (0)",
                   positive=False),
     # septum and pericardium (8)-(9)
     ParameterSpec("Eesspt", "mmHg/mL", "Septum end-systolic elastance"),
@@ -279,6 +308,18 @@ class St2(IntEnum):
 
 
 N_STATES = base.N_STATES + 1
+
+
+class Ac2(IntEnum):
+    """The scratch rows this model adds after lim2010's."""
+
+    STEP = base.N_SCRATCH            # the integrator step h (s), written by the loop
+    INV_L_PA_STEP = base.N_SCRATCH + 1  # 1 / (Lpa + h Rpa) of the sample, (17)
+
+
+N_SCRATCH = base.N_SCRATCH + 2
+#: the scratch row where the loop writes each lane's integrator step (the kernel contract)
+S_STEP = int(Ac2.STEP)
 
 
 class In2(IntEnum):
@@ -411,66 +452,47 @@ def stage_prepare_lanes(W, xo, n, P, S):
 
 
 @jit_inline
+def begin_sample_lane(W, j, P, U, S):
+    """lim2010's per-sample constants, then the pulmonary branch's 1 / (Lpa + h Rpa) of (17)
+    (Rpa is held over the sample, the step ``h`` over the run)."""
+    base.begin_sample_lane(W, j, P, U, S)
+    L = LANES
+    W[(S + Ac2.INV_L_PA_STEP) * L + j] = 1.0 / (
+        W[(P + Par.LPA) * L + j] + W[(S + Ac2.STEP) * L + j] * W[(U + In.RPA) * L + j])
+
+
+@jit_inline
 def rhs_lane(W, xo, ao, do, j, P, U, S, q_p, pump_on):
-    """Time derivative of lane ``j``'s states, eqs. (1)-(11) (the reflex's effectors are
-    in the held inputs); returns the pump's (inlet pressure, outlet pressure, inlet
-    resistance).  Branch-free, like lim2010's."""
+    """Time derivative of lane ``j``'s states, eqs. (1)-(11) and (17) (the reflex's
+    effectors are in the held inputs); returns the pump's (inlet pressure, outlet pressure,
+    inlet resistance).  lim2010's circuit (:func:`vadlab.circulation.lim2010.circuit_lane`)
+    with this model's ventricles, venous unstressed volume, suction target and pulmonary
+    branch.  Branch-free, like lim2010's."""
     L = LANES
     x = xo * L + j
     p = P * L + j
     u = U * L + j
+    d = do * L + j
     pth = W[p + Par.PTHOR * L]
     ev = W[ao * L + j]
     ea = W[(ao + 1) * L + j]
-    p_la = chamber_pressure(W[x + St.V_LA * L], ea, W[p + Par.EESLA * L], W[p + Par.VDLA * L],
-                            W[p + Par.P0LA * L], W[p + Par.LAMBDA_LA * L], W[p + Par.V0LA * L],
-                            pth)
+    p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu = atria_and_vessels(
+        W, x, W, p, L, ea, pth, W[p + Par.VUSV * L] + W[u + In2.VUSV_SHIFT * L])
     p_lv, p_rv, v_spt = ventricles_lane(W, xo, ev, j, P, U)
-    p_ao = W[p + Par.EAO * L] * (W[x + St.V_AO * L] - W[p + Par.VUAO * L]) + pth
-    p_sa = W[p + Par.ESA * L] * (W[x + St.V_SA * L] - W[p + Par.VUSA * L])
-    p_sv = W[p + Par.ESV * L] * (W[x + St.V_SV * L]
-                                 - (W[p + Par.VUSV * L] + W[u + In2.VUSV_SHIFT * L]))
-    p_vc = W[p + Par.EVC * L] * (W[x + St.V_VC * L] - W[p + Par.VUVC * L]) + pth
-    p_ra = chamber_pressure(W[x + St.V_RA * L], ea, W[p + Par.EESRA * L], W[p + Par.VDRA * L],
-                            W[p + Par.P0RA * L], W[p + Par.LAMBDA_RA * L], W[p + Par.V0RA * L],
-                            pth)
-    p_pa = W[p + Par.EPA * L] * (W[x + St.V_PA * L] - W[p + Par.VUPA * L]) + pth
-    p_pu = W[p + Par.EPU * L] * (W[x + St.V_PU * L] - W[p + Par.VUPU * L]) + pth
-
-    q_mt = valve(p_la - p_lv, W[p + Dv.G_MT * L])
-    q_av = valve(p_lv - p_ao, W[p + Dv.G_AV * L])
-    q_sa = (p_sa - p_sv) * W[u + In.G_SA * L]
-    q_sv = (p_sv - p_vc) * W[p + Dv.G_SV * L]
-    q_vc = (p_vc - p_ra) * W[p + Dv.G_RA * L]
-    q_tc = valve(p_ra - p_rv, W[p + Dv.G_TC * L])
-    q_pv = valve(p_rv - p_pa, W[p + Dv.G_PV * L])
-    q_pu = (p_pu - p_la) * W[p + Dv.G_LA * L]
-    q_ao = W[x + St.Q_AO * L]
-    q_pa = W[x + St.Q_PA * L]
-    r_suc = W[x + St.R_SUC * L]
-    q_res = W[u + In.Q_RESERVOIR * L]
     r_pressure = pressure_suction_target(p_lv - pth, W[p + Q.SUCTION_ALPHA * L],
                                          W[p + Q.SUCTION_P_THRESHOLD * L],
                                          W[p + Par.SUCTION_RMAX * L])
     r_target = (r_pressure if W[p + Q.SUCTION_PRESSURE * L] > 0.5
                 else W[(S + Ac.SUC_TARGET) * L + j])
-    dr_suc = (r_target - r_suc) if pump_on else -r_suc
-
-    d = do * L + j
-    W[d + St.V_LA * L] = q_pu - q_mt
-    W[d + St.V_LV * L] = q_mt - q_av - q_p
-    W[d + St.V_AO * L] = q_av + q_p - q_ao
-    W[d + St.V_SA * L] = q_ao - q_sa
-    W[d + St.V_SV * L] = q_sa - q_sv
-    W[d + St.V_VC * L] = q_sv - q_vc
-    W[d + St.V_RA * L] = q_vc - q_tc + q_res
-    W[d + St.V_RV * L] = q_tc - q_pv
-    W[d + St.V_PA * L] = q_pv - q_pa
-    W[d + St.V_PU * L] = q_pa - q_pu
-    W[d + St.Q_AO * L] = (p_ao - p_sa - W[p + Par.RAO * L] * q_ao) * W[p + Dv.INV_LAO * L]
-    W[d + St.Q_PA * L] = (p_pa - p_pu - W[u + In.RPA * L] * q_pa) * W[p + Dv.INV_LPA * L]
-    W[d + St.R_SUC * L] = dr_suc * W[p + Dv.INV_TAU_SUC * L]
-    W[d + St.V_RES * L] = -q_res
+    q_pv, q_pu, r_suc = circuit_lane(W, x, p, u, d, p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra,
+                                     p_rv, p_pa, p_pu, q_p, r_target, pump_on)
+    # (17): the pulmonary inertial flow, linearly implicit over the step
+    q_pa = W[x + St.Q_PA * L]
+    rate_dp = W[p + Par.EPA * L] * (q_pv - q_pa) - W[p + Par.EPU * L] * (q_pa - q_pu)
+    implicit = (p_pa - p_pu - W[u + In.RPA * L] * q_pa + W[(S + Ac2.STEP) * L + j] * rate_dp
+                ) * W[(S + Ac2.INV_L_PA_STEP) * L + j]
+    W[d + St.Q_PA * L] = (implicit if W[p + Q.PULMONARY_IMPLICIT * L] > 0.5
+                          else W[d + St.Q_PA * L])
     W[d + St2.V_SPT * L] = SEPTUM_TRACKING_RATE * (v_spt - W[x + St2.V_SPT * L]) \
         if W[p + Q.INTERDEPENDENCE * L] > 0.5 else 0.0
     return p_lv, p_ao, r_suc
@@ -483,26 +505,13 @@ def sample_taps_lane(W, xo, ao, j, P, U, T):
     x = xo * L + j
     p = P * L + j
     u = U * L + j
-    o = T * L + j
     pth = W[p + Par.PTHOR * L]
     ev = W[ao * L + j]
     ea = W[(ao + 1) * L + j]
+    p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu = atria_and_vessels(
+        W, x, W, p, L, ea, pth, W[p + Par.VUSV * L] + W[u + In2.VUSV_SHIFT * L])
     p_lv, p_rv, _ = ventricles_lane(W, xo, ev, j, P, U)
-    W[o] = chamber_pressure(W[x + St.V_LA * L], ea, W[p + Par.EESLA * L], W[p + Par.VDLA * L],
-                            W[p + Par.P0LA * L], W[p + Par.LAMBDA_LA * L],
-                            W[p + Par.V0LA * L], pth)
-    W[o + L] = p_lv
-    W[o + 2 * L] = W[p + Par.EAO * L] * (W[x + St.V_AO * L] - W[p + Par.VUAO * L]) + pth
-    W[o + 3 * L] = W[p + Par.ESA * L] * (W[x + St.V_SA * L] - W[p + Par.VUSA * L])
-    W[o + 4 * L] = W[p + Par.ESV * L] * (W[x + St.V_SV * L]
-                                         - (W[p + Par.VUSV * L] + W[u + In2.VUSV_SHIFT * L]))
-    W[o + 5 * L] = W[p + Par.EVC * L] * (W[x + St.V_VC * L] - W[p + Par.VUVC * L]) + pth
-    W[o + 6 * L] = chamber_pressure(W[x + St.V_RA * L], ea, W[p + Par.EESRA * L],
-                                    W[p + Par.VDRA * L], W[p + Par.P0RA * L],
-                                    W[p + Par.LAMBDA_RA * L], W[p + Par.V0RA * L], pth)
-    W[o + 7 * L] = p_rv
-    W[o + 8 * L] = W[p + Par.EPA * L] * (W[x + St.V_PA * L] - W[p + Par.VUPA * L]) + pth
-    W[o + 9 * L] = W[p + Par.EPU * L] * (W[x + St.V_PU * L] - W[p + Par.VUPU * L]) + pth
+    store_taps(W, T * L + j, L, p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu)
 
 
 @jit_inline
@@ -758,8 +767,11 @@ class Lim2010Reflex(Lim2010):
 
     @classmethod
     def fastest_rate(cls, values: Mapping[str, float], inputs: np.ndarray) -> float:
-        """lim2010's inertial modes and the septum's warm start (10)."""
-        rate = Lim2010.fastest_rate(values, inputs[:, :base.N_INPUTS])
+        """lim2010's inertial modes and the septum's warm start (10); with
+        ``pulmonary_implicit`` on, not the pulmonary mode: (17) keeps it inside the
+        integrator's stability region at any step (h times its rate stays below 1)."""
+        aortic, pulmonary = Lim2010.inertial_rates(values, inputs[:, :base.N_INPUTS])
+        rate = aortic if values["pulmonary_implicit"] > 0.5 else max(aortic, pulmonary)
         return max(rate, SEPTUM_TRACKING_RATE) if values["interdependence"] > 0.5 else rate
 
     @classmethod

@@ -18,7 +18,8 @@ def _reflex_with_paper_values(**switches) -> ParameterSet:
     paper = ParameterSet.preset("paper")
     clin = ParameterSet.preset("clinical")
     same = {n: paper[n] for n in paper if n in clin and paper[n] != clin[n]}
-    flags = {"baroreflex": 0.0, "interdependence": 0.0, "suction_pressure": 0.0, **switches}
+    flags = {"baroreflex": 0.0, "interdependence": 0.0, "suction_pressure": 0.0,
+             "pulmonary_implicit": 0.0, **switches}
     return clin.replace(name="paper-on-reflex", **same, **flags)
 
 
@@ -49,6 +50,42 @@ def test_each_switch_changes_the_numbers():
         on = vl.Simulation(_reflex_with_paper_values(**{name: 1.0}), "baseline", preload=None,
                            speed_rpm=2400.0, duration_s=15.0).run()
         assert not np.array_equal(base.channels, on.channels, equal_nan=True), name
+
+
+def test_implicit_pulmonary_branch_keeps_the_clinical_patient_at_five_substeps():
+    # (17): the clinical patient's Rpa/Lpa (~3600 1/s) needs 8 explicit substeps at 200 Hz;
+    # with the pulmonary branch taken over the step the engine keeps its 5 (1 ms), and the
+    # aortic mode (Rao/Lao) and the septum's warm start still count
+    from vadlab.engine.spec import SolverSettings, scenario_inputs
+    clin = ParameterSet.preset("clinical")
+    explicit = clin.replace(pulmonary_implicit=0.0)
+    settings = SolverSettings()
+    for params, substeps in ((clin, 5), (explicit, 8)):
+        inputs = scenario_inputs(params, "rest-exercise", 200, settings, 0.0)
+        assert settings.substeps_for(params, inputs) == substeps
+    inputs = scenario_inputs(clin, "baseline", 1, settings, 0.0)
+    assert clin.model.fastest_rate(clin, inputs) == max(clin["Rao"] / clin["Lao"],
+                                                        rx.SEPTUM_TRACKING_RATE)
+
+
+def test_implicit_pulmonary_branch_is_the_explicit_one_at_a_zero_step():
+    # (17) at h = 0 is (4): the loop's right-hand side (h = 0 outside the loop) of the
+    # switch on and off differ only by the rounding of 1/Lpa's two evaluations
+    from vadlab.engine.assembly import system_of
+    from vadlab.engine.reference import constant_inputs
+    clin = ParameterSet.preset("clinical")
+    x = vl.Simulation(clin, "baseline", preload=None, speed_rpm=2400.0,
+                      duration_s=3.0).run().final_state
+    sys = system_of(clin)
+    u = constant_inputs(clin, 2400.0)
+    act = np.array([0.3, 0.0])
+    out = []
+    for params in (clin, clin.replace(pulmonary_implicit=0.0)):
+        dx = np.zeros(sys.n_states)
+        sys.kernels.rhs(x[:sys.n_states], sys.kernel_parameters(params), act, u, dx)
+        out.append(dx)
+    assert out[0][rx.St.Q_PA] != 0.0
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-12, atol=1e-9)
 
 
 def test_septum_one_newton_step_is_close_to_the_converged_balance():
