@@ -1,6 +1,6 @@
 r"""The motor of a rotary blood pump and the signals the device itself reports: motor current,
-electrical power and the flow it estimates from them (shared by vadlab's built-in pumps;
-each pump's ``motor_taps`` calls these with its own constants).
+electrical power and the flow it estimates from them (shared by vadlab's built-in pumps:
+each binds :func:`motor_taps_for` to its kernel layout in one line).
 
 Equations (numbered M1-M5 throughout vadlab; ``docs/pumps.md``)
 ----------------------------------------------------------------
@@ -65,6 +65,7 @@ import numpy as np
 from vadlab._jit import jit_inline
 from vadlab.blocks.base import ParameterSpec
 from vadlab.errors import InputError
+from vadlab.pumps.rotor import rotor_acceleration
 
 #: Plasma viscosity (mPa s) and the exponent of (M1).
 PLASMA_VISCOSITY_MPA_S = 1.2
@@ -141,6 +142,11 @@ MOTOR_PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("estimator_flow_max", "L/min", "Largest flow the device reports, (M5)"),
 )
 
+#: The motor's derived constants (names in a pump's ``Dv``), in the order
+#: :func:`motor_kernel_values` gives them: the gap friction of (M2) at the patient's
+#: haematocrit, at the device's setting, and the largest flow the device reports (mL/s).
+MOTOR_DERIVED = ("FRICTION", "FRICTION_SET", "FLOW_ESTIMATE_MAX")
+
 #: Haematocrits (%) the motor model accepts.
 HEMATOCRIT_RANGE = (10.0, 70.0)
 
@@ -163,5 +169,36 @@ def motor_kernel_values(values) -> tuple[float, float, float]:
             values["estimator_flow_max"] / 0.06)
 
 
-__all__ += ["HEMATOCRIT_RANGE", "MOTOR_PARAMETER_SPECS", "check_motor_values",
-            "motor_kernel_values"]
+def motor_taps_for(Par, Dv):
+    """A pump's ``motor_taps(p, P, omega, omega_command, q_ml_s)`` -- ``(current A, power W,
+    the device's flow estimate mL/s)`` at rotor speed ``omega``, the command it is driven
+    towards (rad/s) and the flow ``q_ml_s``, eqs. (M2)-(M5) -- for its kernel layout:
+    ``Par`` holding :data:`MOTOR_PARAMETER_SPECS`, ``Dv`` the drive's derived constants
+    (:data:`vadlab.pumps.rotor.ROTOR_DERIVED`) and :data:`MOTOR_DERIVED`.  The torque is
+    that of the rotor's acceleration under its drive law (R1) plus the load (M2)."""
+    rotor_on, inv_tau, accel_max = int(Dv.ROTOR_ON), int(Dv.INV_TAU_ROTOR), int(Dv.ACCEL_MAX)
+    inertia, kt, resistance = int(Par.ROTOR_INERTIA), int(Par.MOTOR_KT), int(Par.MOTOR_RESISTANCE)
+    w3, qw2, qw, qq = (int(Par.TORQUE_W3), int(Par.TORQUE_QW2), int(Par.TORQUE_QW),
+                       int(Par.TORQUE_QQ))
+    friction, friction_set, flow_max = (int(Dv.FRICTION), int(Dv.FRICTION_SET),
+                                        int(Dv.FLOW_ESTIMATE_MAX))
+
+    @jit_inline
+    def motor_taps(p, P, omega, omega_command, q_ml_s):
+        """``(current A, power W, the device's flow estimate mL/s)``, eqs. (M2)-(M5)."""
+        acc = 0.0
+        if p[P + rotor_on] > 0.5:            # the acceleration of drive law (R1)
+            acc = rotor_acceleration(omega_command, omega, p[P + inv_tau], p[P + accel_max])
+        c_w3, c_qw2, c_qw, c_qq = p[P + w3], p[P + qw2], p[P + qw], p[P + qq]
+        torque = p[P + inertia] * acc + load_torque(omega, q_ml_s, p[P + friction],
+                                                    c_w3, c_qw2, c_qw, c_qq)
+        current, power = drive_current_power(torque, omega, p[P + kt], p[P + resistance])
+        q_estimate = estimated_flow(torque, omega, p[P + friction_set], c_w3, c_qw2, c_qw,
+                                    c_qq, p[P + flow_max])
+        return current, power, q_estimate
+
+    return motor_taps
+
+
+__all__ += ["HEMATOCRIT_RANGE", "MOTOR_DERIVED", "MOTOR_PARAMETER_SPECS", "check_motor_values",
+            "motor_kernel_values", "motor_taps_for"]

@@ -42,18 +42,27 @@ range is 8 000-18 000 rpm with 10 000 rpm at baseline (``docs/models.md``).
 
 from __future__ import annotations
 
-from enum import IntEnum
-from importlib import resources
-from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
 from vadlab._jit import LANES, jit_inline
-from vadlab.blocks.base import PUMP_DYNAMICS, ParameterSpec, Pump, StateSpec
+from vadlab.blocks.base import ParameterSpec
 from vadlab.blocks.signals import RPM_TO_RAD_S
 from vadlab.errors import InputError
-from vadlab.io import read_toml
+from vadlab.pumps.rotor import (
+    FLOW,
+    N_STATES,
+    ROTOR_DERIVED,
+    ROTOR_PARAMETER_SPECS,
+    SPEED,
+    RotorPump,
+    St,
+    flow_lane,
+    kernel_layout,
+    omega_derivative_lane,
+    speed_command,
+)
 
 PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("pump_beta0", "mmHg*s/mL", "Head per unit flow (beta0 < 0)", positive=False),
@@ -64,42 +73,17 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("cannula_Ro", "mmHg*s/mL", "Outlet cannula resistance"),
     ParameterSpec("cannula_Li", "mmHg*s^2/mL", "Inlet cannula inertance"),
     ParameterSpec("cannula_Lo", "mmHg*s^2/mL", "Outlet cannula inertance"),
-    ParameterSpec("rotor_tau", "s", "Pump drive: time constant of the rotor speed response"),
-    ParameterSpec("rotor_accel_max", "rpm/s", "Pump drive: largest rotor acceleration"),
-)
+) + ROTOR_PARAMETER_SPECS
 
-N_PARAMS = len(PARAMETER_SPECS)
-Par = IntEnum("Par", [(s.name.upper(), i) for i, s in enumerate(PARAMETER_SPECS)])
+#: Kernel layout: the parameters, then beta2 per (rad/s)^2, Ri + Ro - beta0 (mmHg*s/mL),
+#: 1/(Li + Lo - beta1) and the drive's derived constants
+#: (:meth:`SimaanAxial.kernel_parameters`).
+Par, Dv, N_KERNEL_PARAMS = kernel_layout(
+    PARAMETER_SPECS, ("BETA2_RAD", "R_PUMP", "INV_L_PUMP") + ROTOR_DERIVED, __name__)
+ROTOR_ON = int(Dv.ROTOR_ON)
 
 #: (rpm per rad/s)^2: beta2 per rpm^2 times this is beta2 per (rad/s)^2
 RPM2_PER_RAD2_S2 = (1.0 / RPM_TO_RAD_S) ** 2
-
-
-class Dv(IntEnum):
-    """Derived constants after the parameters (:meth:`SimaanAxial.kernel_parameters`)."""
-
-    BETA2_RAD = N_PARAMS           # mmHg/(rad/s)^2
-    R_PUMP = N_PARAMS + 1          # Ri + Ro - beta0 (mmHg*s/mL)
-    INV_L_PUMP = N_PARAMS + 2      # 1/(Li + Lo - beta1)
-    ROTOR_ON = N_PARAMS + 3        # 1.0: the rotor follows the command with its dynamics
-    INV_TAU_ROTOR = N_PARAMS + 4   # 1/s
-    ACCEL_MAX = N_PARAMS + 5       # rad/s^2
-
-
-N_KERNEL_PARAMS = N_PARAMS + 6
-ROTOR_ON = int(Dv.ROTOR_ON)
-
-
-class St(IntEnum):
-    """The pump's states."""
-
-    Q_PUMP = 0       # mL/s
-    OMEGA = 1        # rotor speed, rad/s
-
-
-N_STATES = 2
-FLOW = int(St.Q_PUMP)
-SPEED = int(St.OMEGA)
 
 
 @jit_inline
@@ -107,12 +91,6 @@ def head(p, P, omega, q_ml_s):
     """Quasi-steady pressure rise (mmHg) beta0 Q + beta2 omega^2 of eq. (1) at speed
     ``omega`` (rad/s) and flow (mL/s); parameters at p[P:]."""
     return p[P + Par.PUMP_BETA0] * q_ml_s + p[P + Dv.BETA2_RAD] * omega * omega
-
-
-@jit_inline
-def flow_lane(W, xo, j):
-    """Lane ``j``'s pump flow (mL/s), states at rows ``xo``."""
-    return W[(xo + St.Q_PUMP) * LANES + j]
 
 
 @jit_inline
@@ -127,19 +105,11 @@ def rhs_lane(W, xo, do, j, P, U, p_in, p_out, r_in, pump_on):
              + W[p + Dv.BETA2_RAD * L] * omega * omega)
     # out of the circuit the flow decays with the cannulae's time constant (as VentrAssist's)
     dq_p = (drive if pump_on else -q_p) * W[p + Dv.INV_L_PUMP * L]
-    acc = (W[U * L + j] - omega) * W[p + Dv.INV_TAU_ROTOR * L]
-    amax = W[p + Dv.ACCEL_MAX * L]
-    acc = amax if acc > amax else (-amax if acc < -amax else acc)
+    d_omega = omega_derivative_lane(W, p, U, j, omega, Dv.ROTOR_ON, Dv.INV_TAU_ROTOR,
+                                    Dv.ACCEL_MAX)
     d = do * L + j
     W[d + St.Q_PUMP * L] = dq_p
-    # instant drive: the engine sets the speed to the command each sample
-    W[d + St.OMEGA * L] = acc if W[p + Dv.ROTOR_ON * L] > 0.5 else 0.0
-
-
-@jit_inline
-def speed_command(p, P, rpm, t):
-    """The rotor's speed command (rad/s) for ``rpm`` (no speed modulation)."""
-    return rpm * RPM_TO_RAD_S
+    W[d + St.OMEGA * L] = d_omega
 
 
 @jit_inline
@@ -149,11 +119,7 @@ def motor_taps(p, P, omega, omega_command, q_ml_s):
     return np.nan, np.nan, np.nan
 
 
-def _data_file() -> Path:
-    return Path(str(resources.files("vadlab") / "data" / "pumps" / "simaan-axial.toml"))
-
-
-class SimaanAxial(Pump):
+class SimaanAxial(RotorPump):
     """The axial-flow pump of Simaan et al. 2009 (Choi et al. 1997's model) and cannulae."""
 
     name = "simaan-axial"
@@ -162,8 +128,6 @@ class SimaanAxial(Pump):
     citation = ("Simaan MA et al., IEEE TCST 17(1):15-28, 2009; Choi S et al., Proc. ACC "
                 "1997 (axial flow blood pump model); values as in AlaaLab/med-real2sim")
     parameters = PARAMETER_SPECS
-    states = (StateSpec("q_pump_state_ml_s", "mL/s", "pump flow"),
-              StateSpec("omega_rotor_rad_s", "rad/s", "rotor speed"))
     provides = ("pump_flow", "pump_head", "speed")
     # vadlab's choices (docs/models.md): the lowest speed at which the nominal patient's mean
     # pump flow exceeds 2.5 L/min, the nominal patient's support at a normal MAP, the end of
@@ -172,20 +136,8 @@ class SimaanAxial(Pump):
     nominal_speed_rpm = 10000.0
     speed_max_rpm = 18000.0
     speed_limit_rpm = 20000.0
-
-    @classmethod
-    def _doc(cls) -> dict:
-        return read_toml(_data_file(), "pump file", {"name", "description", "parameters"})
-
-    @classmethod
-    def defaults(cls) -> dict[str, float]:
-        return {k: (v["value"] if isinstance(v, dict) else v)
-                for k, v in cls._doc()["parameters"].items()}
-
-    @classmethod
-    def default_sources(cls) -> dict[str, str]:
-        return {k: v.get("source", "") for k, v in cls._doc()["parameters"].items()
-                if isinstance(v, dict)}
+    data_file = "simaan-axial.toml"
+    derived = Dv
 
     @classmethod
     def check_values(cls, values: Mapping[str, float], origin: str = "<memory>") -> None:
@@ -201,26 +153,12 @@ class SimaanAxial(Pump):
     @classmethod
     def kernel_parameters(cls, values: Mapping[str, float], dynamics: str = "instant"
                           ) -> np.ndarray:
-        if dynamics not in PUMP_DYNAMICS:
-            raise InputError(f"pump_dynamics: must be one of {', '.join(PUMP_DYNAMICS)}, "
-                             f"got {dynamics!r}")
-        out = np.empty(N_KERNEL_PARAMS)
-        for s in PARAMETER_SPECS:
-            out[Par[s.name.upper()]] = values[s.name]
+        out = cls.kernel_row(values, dynamics)
         out[Dv.BETA2_RAD] = values["pump_beta2"] * RPM2_PER_RAD2_S2
         out[Dv.R_PUMP] = values["cannula_Ri"] + values["cannula_Ro"] - values["pump_beta0"]
         out[Dv.INV_L_PUMP] = 1.0 / (values["cannula_Li"] + values["cannula_Lo"]
                                     - values["pump_beta1"])
-        out[Dv.ROTOR_ON] = 1.0 if dynamics == "rotor" else 0.0
-        out[Dv.INV_TAU_ROTOR] = 1.0 / values["rotor_tau"]
-        out[Dv.ACCEL_MAX] = values["rotor_accel_max"] * RPM_TO_RAD_S
         return out
-
-    @classmethod
-    def initial_state(cls, values: Mapping[str, float], rpm: float = 0.0) -> np.ndarray:
-        x = np.zeros(N_STATES)
-        x[St.OMEGA] = rpm * RPM_TO_RAD_S
-        return x
 
     @classmethod
     def fastest_rate(cls, values: Mapping[str, float], inlet_resistance_max: float = 0.0
@@ -231,5 +169,6 @@ class SimaanAxial(Pump):
         return (r + inlet_resistance_max) / inertance
 
 
-__all__ = ["N_KERNEL_PARAMS", "N_STATES", "PARAMETER_SPECS", "Par", "RPM2_PER_RAD2_S2",
-           "SimaanAxial", "St", "head", "motor_taps"]
+__all__ = ["FLOW", "N_KERNEL_PARAMS", "N_STATES", "PARAMETER_SPECS", "Par", "ROTOR_ON",
+           "RPM2_PER_RAD2_S2", "SPEED", "SimaanAxial", "St", "flow_lane", "head", "motor_taps",
+           "rhs_lane", "speed_command"]
