@@ -3,6 +3,9 @@ rotor, its cannulae, drive, motor and artificial pulse.
 
 Governing equations
 -------------------
+Eqs. (1)-(3) and (5) are (S1)-(S4) of :mod:`vadlab.pumps.surface_pump`, whose kernels this
+file binds; it adds the artificial pulse (4) and holds the pump's data.
+
 (1) *Head*: the surface (H) of :mod:`vadlab.pumps.head_surface`,
 
 .. math:: H = k_0\,\omega^2 + k_1\,Q\,\omega + k_2\,Q^2 + k_3\,Q^3/\omega
@@ -64,43 +67,24 @@ doi 10.1111/jocs.16452).
 
 from __future__ import annotations
 
-from enum import IntEnum
-from importlib import resources
-from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
-from vadlab._jit import LANES, jit, jit_inline
-from vadlab.blocks.base import PUMP_DYNAMICS, ParameterSpec, Pump, StateSpec
+from vadlab._jit import jit, jit_inline
+from vadlab.blocks.base import ParameterSpec
 from vadlab.blocks.signals import RPM_TO_RAD_S
 from vadlab.errors import InputError
-from vadlab.io import read_toml
-from vadlab.pumps.head_surface import (
-    head_surface,
-    kernel_coefficients,
-    largest_head_slope,
-    published_points,
-)
-from vadlab.pumps.motor import (
-    MOTOR_PARAMETER_SPECS,
-    check_motor_values,
-    drive_current_power,
-    estimated_flow,
-    load_torque,
-    motor_kernel_values,
+from vadlab.pumps.motor import motor_taps_for
+from vadlab.pumps.rotor import FLOW, N_STATES, SPEED, St, flow_lane, kernel_layout
+from vadlab.pumps.surface_pump import (
+    SURFACE_DERIVED,
+    SurfacePump,
+    surface_kernels,
+    surface_pump_parameters,
 )
 
-PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
-    ParameterSpec("hq_k0", "mmHg/krpm^2", "Head surface (H): omega^2 term"),
-    ParameterSpec("hq_k1", "mmHg/(L/min*krpm)", "Head surface (H): Q*omega term", positive=False),
-    ParameterSpec("hq_k2", "mmHg/(L/min)^2", "Head surface (H): Q^2 term", positive=False),
-    ParameterSpec("hq_k3", "mmHg*krpm/(L/min)^3", "Head surface (H): Q^3/omega term",
-                  positive=False),
-    ParameterSpec("cannula_resistance", "mmHg*s/mL", "Inflow plus outflow cannula resistance"),
-    ParameterSpec("pump_inertance", "mmHg*s^2/mL", "Cannulae plus pump inertance"),
-    ParameterSpec("rotor_tau", "s", "Pump drive: time constant of the rotor speed response"),
-    ParameterSpec("rotor_accel_max", "rpm/s", "Pump drive: largest rotor acceleration"),
+PARAMETER_SPECS = surface_pump_parameters((
     ParameterSpec("pulse_on", "1", "Artificial pulse: 1 on, 0 off", positive=False),
     ParameterSpec("pulse_period_s", "s", "Artificial pulse: period"),
     ParameterSpec("pulse_down_s", "s", "Artificial pulse: duration of the speed dip"),
@@ -109,80 +93,16 @@ PARAMETER_SPECS: tuple[ParameterSpec, ...] = (
     ParameterSpec("pulse_rise_rpm", "rpm", "Artificial pulse: speed rise above the set speed"),
     ParameterSpec("pulse_min_speed_rpm", "rpm",
                   "Artificial pulse: the lowest set speed at which it runs"),
-) + MOTOR_PARAMETER_SPECS
-
-N_PARAMS = len(PARAMETER_SPECS)
-Par = IntEnum("Par", [(s.name.upper(), i) for i, s in enumerate(PARAMETER_SPECS)])
-
-
-class Dv(IntEnum):
-    """Derived constants after the parameters (:meth:`HeartMate3.kernel_parameters`)."""
-
-    INV_LPUMP = N_PARAMS
-    ROTOR_ON = N_PARAMS + 1        # 1.0: the rotor follows the command with its dynamics
-    INV_TAU_ROTOR = N_PARAMS + 2   # 1/s
-    ACCEL_MAX = N_PARAMS + 3       # rad/s^2
-    C0 = N_PARAMS + 4              # (H) for omega in rad/s and Q in mL/s ...
-    C1 = N_PARAMS + 5
-    C2 = N_PARAMS + 6
-    C3 = N_PARAMS + 7
-    OMEGA_FLOOR = N_PARAMS + 8     # ... and the speed below which Q^3/omega is held
-    FRICTION = N_PARAMS + 9        # (M2) gap friction at the patient's haematocrit
-    FRICTION_SET = N_PARAMS + 10   # ... at the device's haematocrit setting
-    FLOW_ESTIMATE_MAX = N_PARAMS + 11  # mL/s
-
-
-N_KERNEL_PARAMS = N_PARAMS + 12
+))
+Par, Dv, N_KERNEL_PARAMS = kernel_layout(PARAMETER_SPECS, SURFACE_DERIVED, __name__)
 ROTOR_ON = int(Dv.ROTOR_ON)
-
-
-class St(IntEnum):
-    """The pump's states."""
-
-    Q_PUMP = 0       # mL/s
-    OMEGA = 1        # rotor speed, rad/s
-
-
-N_STATES = 2
-FLOW = int(St.Q_PUMP)
-SPEED = int(St.OMEGA)
+#: the kernels of eqs. (1)-(3) and (5), bound to this layout
+head, rhs_lane = surface_kernels(Par, Dv)
+motor_taps = motor_taps_for(Par, Dv)
 
 #: Tolerance (s) of the pulse's phase boundaries: a sample time ``k / fs`` that lands on a
 #: boundary up to rounding is on its later side.
 _PHASE_EPS = 1e-9
-
-
-@jit_inline
-def head(p, P, omega, q_ml_s):
-    """Pressure rise (mmHg) at speed ``omega`` (rad/s) and flow (mL/s), eq. (1)."""
-    return head_surface(p[P + Dv.C0], p[P + Dv.C1], p[P + Dv.C2], p[P + Dv.C3],
-                        p[P + Dv.OMEGA_FLOOR], omega, q_ml_s)
-
-
-@jit_inline
-def flow_lane(W, xo, j):
-    """Lane ``j``'s pump flow (mL/s), states at rows ``xo``."""
-    return W[(xo + St.Q_PUMP) * LANES + j]
-
-
-@jit_inline
-def rhs_lane(W, xo, do, j, P, U, p_in, p_out, r_in, pump_on):
-    """Derivative of lane ``j``'s pump states, eqs. (1)-(3); branch-free (vectorises)."""
-    L = LANES
-    x = xo * L + j
-    p = P * L + j
-    q_p = W[x + St.Q_PUMP * L]
-    omega = W[x + St.OMEGA * L]
-    h = head_surface(W[p + Dv.C0 * L], W[p + Dv.C1 * L], W[p + Dv.C2 * L], W[p + Dv.C3 * L],
-                     W[p + Dv.OMEGA_FLOOR * L], omega, q_p)
-    r_total = W[p + Par.CANNULA_RESISTANCE * L] + r_in
-    dq_p = (h - (p_out - p_in) - r_total * q_p) if pump_on else -q_p
-    acc = (W[U * L + j] - omega) * W[p + Dv.INV_TAU_ROTOR * L]
-    amax = W[p + Dv.ACCEL_MAX * L]
-    acc = amax if acc > amax else (-amax if acc < -amax else acc)
-    d = do * L + j
-    W[d + St.Q_PUMP * L] = dq_p * W[p + Dv.INV_LPUMP * L]
-    W[d + St.OMEGA * L] = acc if W[p + Dv.ROTOR_ON * L] > 0.5 else 0.0
 
 
 @jit_inline
@@ -213,37 +133,7 @@ def speed_command(p, P, rpm, t):
                      p[P + Par.PULSE_RISE_RPM], p[P + Par.PULSE_MIN_SPEED_RPM]) * RPM_TO_RAD_S
 
 
-@jit_inline
-def motor_taps(p, P, omega, omega_command, q_ml_s):
-    """``(current A, power W, the device's flow estimate mL/s)`` at speed ``omega`` and
-    command ``omega_command`` (rad/s) and flow ``q_ml_s``, eq. (5)."""
-    acc = 0.0
-    if p[P + Dv.ROTOR_ON] > 0.5:            # the acceleration of drive law (3)
-        acc = (omega_command - omega) * p[P + Dv.INV_TAU_ROTOR]
-        amax = p[P + Dv.ACCEL_MAX]
-        acc = amax if acc > amax else (-amax if acc < -amax else acc)
-    c_w3, c_qw2 = p[P + Par.TORQUE_W3], p[P + Par.TORQUE_QW2]
-    c_qw, c_qq = p[P + Par.TORQUE_QW], p[P + Par.TORQUE_QQ]
-    torque = p[P + Par.ROTOR_INERTIA] * acc + load_torque(omega, q_ml_s, p[P + Dv.FRICTION],
-                                                          c_w3, c_qw2, c_qw, c_qq)
-    current, power = drive_current_power(torque, omega, p[P + Par.MOTOR_KT],
-                                         p[P + Par.MOTOR_RESISTANCE])
-    q_estimate = estimated_flow(torque, omega, p[P + Dv.FRICTION_SET], c_w3, c_qw2, c_qw, c_qq,
-                                p[P + Dv.FLOW_ESTIMATE_MAX])
-    return current, power, q_estimate
-
-
-def _data_file() -> Path:
-    return Path(str(resources.files("vadlab") / "data" / "pumps" / "heartmate3.toml"))
-
-
-_FILE_KEYS = {"name", "description", "parameters", "published_hq"}
-#: The published curves' largest flow per krpm (11 L/min at 9 krpm, 7.4 at 6), with a
-#: margin: the flows the stiffness estimate considers.
-_FLOW_PER_KRPM_MAX = 1.9
-
-
-class HeartMate3(Pump):
+class HeartMate3(SurfacePump):
     """HeartMate 3 (Abbott): centrifugal, magnetically levitated, with an artificial pulse."""
 
     name = "heartmate3"
@@ -255,8 +145,6 @@ class HeartMate3(Pump):
                 "Pump Parameter Overview; cannulae: Simaan et al. 2008/2009; typical speed: "
                 "Bansal et al., J Card Surg 2022")
     parameters = PARAMETER_SPECS
-    states = (StateSpec("q_pump_state_ml_s", "mL/s", "pump flow"),
-              StateSpec("omega_rotor_rad_s", "rad/s", "rotor speed"))
     provides = ("pump_flow", "pump_head", "speed", "motor_current", "motor_power",
                 "pump_flow_estimate")
     artificial_pulse = True
@@ -265,38 +153,15 @@ class HeartMate3(Pump):
     nominal_speed_rpm = 5400.0
     # the artificial pulse's top at the highest set speed (9000 + 2000 rpm)
     speed_limit_rpm = 11000.0
-
-    @classmethod
-    def _doc(cls) -> dict:
-        return read_toml(_data_file(), "pump file", _FILE_KEYS)
-
-    @classmethod
-    def defaults(cls) -> dict[str, float]:
-        return {k: (v["value"] if isinstance(v, dict) else v)
-                for k, v in cls._doc()["parameters"].items()}
-
-    @classmethod
-    def default_sources(cls) -> dict[str, str]:
-        return {k: v.get("source", "") for k, v in cls._doc()["parameters"].items()
-                if isinstance(v, dict)}
-
-    @classmethod
-    def published_hq(cls) -> dict[float, tuple[np.ndarray, np.ndarray]]:
-        """The published H-Q points the head surface is fitted to, ``{rpm: (L/min, mmHg)}``."""
-        return published_points(cls._doc(), _data_file().name)
-
-    @classmethod
-    def published_hq_source(cls) -> str:
-        return str(cls._doc()["published_hq"].get("source", ""))
-
-    @classmethod
-    def head_coefficients(cls, values: Mapping[str, float]) -> tuple[float, ...]:
-        """(k0, k1, k2, k3) of eq. (1) in the data file's units (krpm, L/min, mmHg)."""
-        return tuple(float(values[f"hq_k{i}"]) for i in range(4))
+    data_file = "heartmate3.toml"
+    derived = Dv
+    # the published curves' largest flow per krpm (11 L/min at 9 krpm, 7.4 at 6), with a
+    # margin
+    flow_per_krpm_max = 1.9
 
     @classmethod
     def check_values(cls, values: Mapping[str, float], origin: str = "<memory>") -> None:
-        check_motor_values(values, origin, cls.name)
+        super().check_values(values, origin)
         if values["pulse_on"] not in (0.0, 1.0):
             raise InputError(f"{origin}: parameters.pulse_on: must be 1 (on) or 0 (off) for "
                              f"the {cls.name} pump's artificial pulse, got "
@@ -314,41 +179,7 @@ class HeartMate3(Pump):
         down, up = values["pulse_down_s"], values["pulse_up_s"]
         return float(values["pulse_period_s"]), (0.0, float(down), float(down + up))
 
-    @classmethod
-    def kernel_parameters(cls, values: Mapping[str, float], dynamics: str = "instant"
-                          ) -> np.ndarray:
-        if dynamics not in PUMP_DYNAMICS:
-            raise InputError(f"pump_dynamics: must be one of {', '.join(PUMP_DYNAMICS)}, "
-                             f"got {dynamics!r}")
-        out = np.empty(N_KERNEL_PARAMS)
-        for s in PARAMETER_SPECS:
-            out[Par[s.name.upper()]] = values[s.name]
-        out[Dv.INV_LPUMP] = 1.0 / values["pump_inertance"]
-        out[Dv.ROTOR_ON] = 1.0 if dynamics == "rotor" else 0.0
-        out[Dv.INV_TAU_ROTOR] = 1.0 / values["rotor_tau"]
-        out[Dv.ACCEL_MAX] = values["rotor_accel_max"] * RPM_TO_RAD_S
-        (out[Dv.C0], out[Dv.C1], out[Dv.C2], out[Dv.C3], out[Dv.OMEGA_FLOOR]) = \
-            kernel_coefficients(*cls.head_coefficients(values))
-        out[Dv.FRICTION], out[Dv.FRICTION_SET], out[Dv.FLOW_ESTIMATE_MAX] = \
-            motor_kernel_values(values)
-        return out
 
-    @classmethod
-    def initial_state(cls, values: Mapping[str, float], rpm: float = 0.0) -> np.ndarray:
-        x = np.zeros(N_STATES)
-        x[St.OMEGA] = rpm * RPM_TO_RAD_S
-        return x
-
-    @classmethod
-    def fastest_rate(cls, values: Mapping[str, float], inlet_resistance_max: float = 0.0
-                     ) -> float:
-        """The cannula flow mode with the inlet's largest resistance and the head's steepest
-        fall with flow over the pump's envelope: (R_in + R_c - dH/dQ) / L."""
-        slope = largest_head_slope(cls.head_coefficients(values), _FLOW_PER_KRPM_MAX,
-                                   cls.speed_limit_rpm)
-        return (inlet_resistance_max + values["cannula_resistance"] + slope) \
-            / values["pump_inertance"]
-
-
-__all__ = ["HeartMate3", "N_KERNEL_PARAMS", "N_STATES", "PARAMETER_SPECS", "Par", "St", "head",
-           "motor_taps", "pulse_rpm", "pulse_rpm_at", "speed_command"]
+__all__ = ["FLOW", "HeartMate3", "N_KERNEL_PARAMS", "N_STATES", "PARAMETER_SPECS", "Par",
+           "ROTOR_ON", "SPEED", "St", "flow_lane", "head", "motor_taps", "pulse_rpm",
+           "pulse_rpm_at", "rhs_lane", "speed_command"]
