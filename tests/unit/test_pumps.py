@@ -284,3 +284,49 @@ def test_the_pumps_own_pulse_is_not_the_controllers_effort():
     assert not modulates_speed(hm3.pump, hm3.replace(pulse_on=0.0))
     va = ParameterSet.preset("lvad")
     assert not modulates_speed(va.pump, va)
+
+
+def _doc_surface_pump_source() -> str:
+    """The new surface pump that docs/add-a-pump.md shows, as its code block stands."""
+    import re
+    import textwrap
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "add-a-pump.md").read_text()
+    blocks = [textwrap.dedent(b) for b in re.findall(r"```python\n(.*?)```", doc, re.S)]
+    (source,) = [b for b in blocks if "(SurfacePump):" in b]
+    return source
+
+
+def test_the_documented_surface_pump_is_a_pump(tmp_path, monkeypatch):
+    """docs/add-a-pump.md's short surface pump is a complete block: given the HeartMate II's
+    data file (its ``data_file`` line pointed at a copy), it passes the block checks, its
+    kernels are its own module's, and its kernel array, head and motor taps are the
+    HeartMate II's to the bit (the same equations on the same data)."""
+    import importlib
+    import shutil
+
+    source = _doc_surface_pump_source()
+    hm2 = PUMPS.get("heartmate2")
+    data = tmp_path / "mypump.toml"
+    shutil.copy(hm2.data_path(), data)
+    assert 'data_file = "mypump.toml"' in source
+    source = source.replace('data_file = "mypump.toml"', f"data_file = {str(data)!r}")
+    (tmp_path / "doc_mypump.py").write_text(source)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    module = importlib.import_module("doc_mypump")
+    pump = module.MyPump
+    pump.validate_block()
+    assert pump.kernel_module() is module
+    values = pump.defaults()
+    assert values == hm2.defaults()
+    p_mine = pump.kernel_parameters(values, "rotor")
+    p_hm2 = hm2.kernel_parameters(values, "rotor")
+    assert p_mine.tobytes() == p_hm2.tobytes()
+    assert pump.fastest_rate(values, 0.5) == hm2.fastest_rate(values, 0.5)
+    hm2_module = hm2.kernel_module()
+    omega, command, q = 9400.0 * RPM_TO_RAD_S, 9600.0 * RPM_TO_RAD_S, 80.0
+    assert module.head(p_mine, 0, omega, q) == hm2_module.head(p_hm2, 0, omega, q)
+    taps = module.motor_taps(p_mine, 0, omega, command, q)
+    assert taps == hm2_module.motor_taps(p_hm2, 0, omega, command, q)
+    assert np.all(np.isfinite(taps)) and taps[0] > 0.0
