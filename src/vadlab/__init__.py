@@ -50,7 +50,7 @@ from vadlab.api import (
     models,
     preload_sources,
     presets,
-    pumps,
+    pump_names,
     scenarios,
     simulate,
 )
@@ -72,4 +72,4 @@ if _gymnasium_installed():
 __all__ = ["ConstantSpeed", "ControllerContext", "MFAC", "PID", "Obs", "Observation",
            "Patient", "Protocol", "Result", "Simulation", "Study", "StudyResult",
            "__version__", "controllers", "create", "models", "preload_sources", "presets",
-           "pumps", "scenarios", "simulate"]
+           "pump_names", "scenarios", "simulate"]

@@ -413,8 +413,10 @@ def models() -> list[str]:
     return MODELS.names()
 
 
-def pumps() -> list[str]:
-    """Names of the pumps (built-ins and plug-ins of ``vadlab.pumps``)."""
+def pump_names() -> list[str]:
+    """Names of the pumps (built-ins and plug-ins of ``vadlab.pumps``).  Not ``pumps()``:
+    ``vadlab.pumps`` is the package of the pump blocks, and a function of that name on
+    ``vadlab`` would hide it (``import vadlab.pumps.ventrassist as v`` failed)."""
     return PUMPS.names()
 
 
@@ -426,4 +428,4 @@ def preload_sources() -> list[str]:
 __all__ = ["ConstantSpeed", "ControllerContext", "MFAC", "Obs",
            "Observation", "PAPER_SCENARIOS", "PID", "Patient", "Protocol", "Result",
            "Simulation", "Study", "StudyResult", "controllers", "create", "models",
-           "preload_sources", "presets", "pumps", "scenarios", "simulate"]
+           "preload_sources", "presets", "pump_names", "scenarios", "simulate"]

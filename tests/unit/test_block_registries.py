@@ -12,6 +12,7 @@ from vadlab.cli import main
 from vadlab.circulation import MODELS
 from vadlab.errors import InputError
 from vadlab.preload import PRELOAD_SOURCES
+import vadlab.pumps as PUMPS_PACKAGE
 from vadlab.pumps import PUMPS
 
 
@@ -48,6 +49,16 @@ def test_the_shipped_blocks_are_registered_and_valid():
     assert PUMPS.get("ventrassist").name == "ventrassist"
     assert MODELS.get("lim2010").name == "lim2010"
     assert PRELOAD_SOURCES.get("lvp-detector").name == "lvp-detector"
+
+
+def test_the_api_lists_the_blocks_without_hiding_their_packages():
+    import vadlab as vl
+    import vadlab.pumps.ventrassist as ventrassist   # failed while vl.pumps was a function
+    assert ventrassist.VentrAssist.name in vl.pump_names() == PUMPS.names()
+    assert vl.models() == MODELS.names()
+    assert vl.preload_sources() == PRELOAD_SOURCES.names()
+    assert vl.pumps is PUMPS_PACKAGE
+
 
 
 @pytest.mark.parametrize("registry, kind", [(PUMPS, "pump"), (MODELS, "circulation model"),
