@@ -535,6 +535,24 @@ def circuit_lane(W, x, p, u, d, p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, 
 
 
 @jit_inline
+def lane_pressures(W, xo, ao, j, P, U):
+    """``(p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu)``: the ten compartment
+    pressures (mmHg, :data:`COMPARTMENTS` order) of lane ``j``, eqs. (1)-(2), from the state
+    at rows ``xo`` and the activation (ev, ea) at rows ``ao``, ``ao + 1``.  The one copy that
+    :func:`rhs_lane` and :func:`sample_taps_lane` read."""
+    L = LANES
+    x = xo * L + j
+    p = P * L + j
+    pth = W[p + Par.PTHOR * L]
+    p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu = atria_and_vessels(
+        W, x, W, p, L, W[(ao + 1) * L + j], pth, W[p + Par.VUSV * L])
+    p_lv, p_rv = ventricle_pressures(
+        W, x, W, p, L, W[ao * L + j], pth,
+        W[p + Par.EESLVF * L] * (1.0 + W[(U + In.EES_LV_CHANGE) * L + j]))
+    return p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu
+
+
+@jit_inline
 def rhs_lane(W, xo, ao, do, j, P, U, S, q_p, pump_on):
     """Time derivative of lane ``j``'s model states, eqs. (1)-(7); returns the pump's
     ``(inlet pressure, outlet pressure, inlet resistance)``: LV and aortic pressure and
@@ -545,19 +563,11 @@ def rhs_lane(W, xo, ao, do, j, P, U, S, q_p, pump_on):
     to rows ``do``.  Branch-free (selects), so a loop of it over the lanes vectorises.
     """
     L = LANES
-    x = xo * L + j
-    p = P * L + j
-    u = U * L + j
-    pth = W[p + Par.PTHOR * L]
-    ev = W[ao * L + j]
-    ea = W[(ao + 1) * L + j]
-    p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu = atria_and_vessels(
-        W, x, W, p, L, ea, pth, W[p + Par.VUSV * L])
-    p_lv, p_rv = ventricle_pressures(
-        W, x, W, p, L, ev, pth, W[p + Par.EESLVF * L] * (1.0 + W[u + In.EES_LV_CHANGE * L]))
-    _, _, r_suc = circuit_lane(W, x, p, u, do * L + j, p_la, p_lv, p_ao, p_sa, p_sv, p_vc,
-                               p_ra, p_rv, p_pa, p_pu, q_p, W[(S + Ac.SUC_TARGET) * L + j],
-                               pump_on)
+    p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu = lane_pressures(
+        W, xo, ao, j, P, U)
+    _, _, r_suc = circuit_lane(W, xo * L + j, P * L + j, U * L + j, do * L + j, p_la, p_lv,
+                               p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu, q_p,
+                               W[(S + Ac.SUC_TARGET) * L + j], pump_on)
     return p_lv, p_ao, r_suc
 
 
@@ -565,18 +575,10 @@ def rhs_lane(W, xo, ao, do, j, P, U, S, q_p, pump_on):
 def sample_taps_lane(W, xo, ao, j, P, U, T):
     """The ten compartment pressures of lane ``j`` (state at rows ``xo``, activation at rows
     ``ao``) into rows ``T`` (the order of :func:`pressures`)."""
-    L = LANES
-    x = xo * L + j
-    p = P * L + j
-    u = U * L + j
-    pth = W[p + Par.PTHOR * L]
-    ev = W[ao * L + j]
-    ea = W[(ao + 1) * L + j]
-    p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu = atria_and_vessels(
-        W, x, W, p, L, ea, pth, W[p + Par.VUSV * L])
-    p_lv, p_rv = ventricle_pressures(
-        W, x, W, p, L, ev, pth, W[p + Par.EESLVF * L] * (1.0 + W[u + In.EES_LV_CHANGE * L]))
-    store_taps(W, T * L + j, L, p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu)
+    p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu = lane_pressures(
+        W, xo, ao, j, P, U)
+    store_taps(W, T * LANES + j, LANES, p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa,
+               p_pu)
 
 
 @jit_inline

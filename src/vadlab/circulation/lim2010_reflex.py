@@ -462,6 +462,21 @@ def begin_sample_lane(W, j, P, U, S):
 
 
 @jit_inline
+def lane_pressures(W, xo, ao, j, P, U):
+    """lim2010's ten compartment pressures of lane ``j`` (state at rows ``xo``, activation
+    (ev, ea) at rows ``ao``, ``ao + 1``) with this model's ventricles (8)-(10) and systemic
+    venous unstressed volume (16), then the septal volume of (10): the one copy that
+    :func:`rhs_lane` and :func:`sample_taps_lane` read."""
+    L = LANES
+    p = P * L + j
+    p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu = atria_and_vessels(
+        W, xo * L + j, W, p, L, W[(ao + 1) * L + j], W[p + Par.PTHOR * L],
+        W[p + Par.VUSV * L] + W[(U + In2.VUSV_SHIFT) * L + j])
+    p_lv, p_rv, v_spt = ventricles_lane(W, xo, W[ao * L + j], j, P, U)
+    return p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu, v_spt
+
+
+@jit_inline
 def rhs_lane(W, xo, ao, do, j, P, U, S, q_p, pump_on):
     """Time derivative of lane ``j``'s states, eqs. (1)-(11) and (17) (the reflex's
     effectors are in the held inputs); returns the pump's (inlet pressure, outlet pressure,
@@ -474,11 +489,8 @@ def rhs_lane(W, xo, ao, do, j, P, U, S, q_p, pump_on):
     u = U * L + j
     d = do * L + j
     pth = W[p + Par.PTHOR * L]
-    ev = W[ao * L + j]
-    ea = W[(ao + 1) * L + j]
-    p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu = atria_and_vessels(
-        W, x, W, p, L, ea, pth, W[p + Par.VUSV * L] + W[u + In2.VUSV_SHIFT * L])
-    p_lv, p_rv, v_spt = ventricles_lane(W, xo, ev, j, P, U)
+    p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu, v_spt = lane_pressures(
+        W, xo, ao, j, P, U)
     r_pressure = pressure_suction_target(p_lv - pth, W[p + Q.SUCTION_ALPHA * L],
                                          W[p + Q.SUCTION_P_THRESHOLD * L],
                                          W[p + Par.SUCTION_RMAX * L])
@@ -501,17 +513,10 @@ def rhs_lane(W, xo, ao, do, j, P, U, S, q_p, pump_on):
 @jit_inline
 def sample_taps_lane(W, xo, ao, j, P, U, T):
     """The ten compartment pressures of lane ``j`` into rows ``T`` (lim2010's order)."""
-    L = LANES
-    x = xo * L + j
-    p = P * L + j
-    u = U * L + j
-    pth = W[p + Par.PTHOR * L]
-    ev = W[ao * L + j]
-    ea = W[(ao + 1) * L + j]
-    p_la, p_ao, p_sa, p_sv, p_vc, p_ra, p_pa, p_pu = atria_and_vessels(
-        W, x, W, p, L, ea, pth, W[p + Par.VUSV * L] + W[u + In2.VUSV_SHIFT * L])
-    p_lv, p_rv, _ = ventricles_lane(W, xo, ev, j, P, U)
-    store_taps(W, T * L + j, L, p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu)
+    p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa, p_pu, _ = lane_pressures(
+        W, xo, ao, j, P, U)
+    store_taps(W, T * LANES + j, LANES, p_la, p_lv, p_ao, p_sa, p_sv, p_vc, p_ra, p_rv, p_pa,
+               p_pu)
 
 
 @jit_inline
