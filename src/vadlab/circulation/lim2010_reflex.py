@@ -151,7 +151,11 @@ reference.  Off, the branch is (4) exactly (lim2010's bits).
 
 State vector: ``lim2010``'s fourteen states, then the septal volume's warm start (mL).
 Memory (:mod:`vadlab.blocks.kernel_defaults`): the afferent filter, the five activities,
-the delay line's write position and the delay lines of the sympathetic and vagal firing.
+the delay line's write position, the run's constants of (12)-(14) (the exact steps' decays
+:math:`e^{-\Delta t/\tau}` and the delays in whole samples and a fraction, made at a run's
+first sample and kept with the sample rate and parameters they were made from: a state
+carried to another rate or patient makes them anew), and the delay lines of the sympathetic
+and vagal firing.
 """
 
 from __future__ import annotations
@@ -343,11 +347,16 @@ class Mem(IntEnum):
     Y_TS = 4
     Y_TV = 5        # vagal: firing (1/s)
     WRITE = 6       # delay lines' next write position
-    FES = 8         # HISTORY samples of sympathetic firing
-    FEV = 8 + HISTORY  # HISTORY samples of vagal firing
+    KEY_FS = 7      # the run's constants below: the sample rate they hold for (0: none yet),
+    KEY = 8         # ... and the parameters they were made from (the order of _CONSTANT_SOURCES)
+    DECAY = 8 + 11  # exp(-(1/fs)/tau) of the afferent filter (12) and the five activities (14)
+    LAG = 8 + 17    # the five delays (14) in whole samples (E, R, V, Ts, Tv) ...
+    FRAC = 8 + 22   # ... and their fractions of a sample
+    FES = 8 + 27    # HISTORY samples of sympathetic firing
+    FEV = 8 + 27 + HISTORY  # HISTORY samples of vagal firing
 
 
-N_MEMORY = 8 + 2 * HISTORY
+N_MEMORY = 8 + 27 + 2 * HISTORY
 
 
 # --- (8)-(10): the ventricles with septum and pericardium ---------------------------------
@@ -545,12 +554,50 @@ def lv_pressure(x, p, u, act):
 
 # --- the reflex: the model's memory (12)-(16) ----------------------------------------------
 
+#: The parameters the memory's per-run constants are made from, in the order of ``Mem.KEY``:
+#: the time constants of the afferent filter and of the activities E, R, V, Ts, Tv (their
+#: decays, ``Mem.DECAY``), then the delays of E, R, V, Ts, Tv (``Mem.LAG``, ``Mem.FRAC``).
+_TIME_CONSTANTS = tuple(int(q) for q in (Q.BARO_TAU_P, Q.BARO_TAU_E, Q.BARO_TAU_R,
+                                         Q.BARO_TAU_V, Q.BARO_TAU_TS, Q.BARO_TAU_TV))
+_DELAY_PARAMETERS = tuple(int(q) for q in (Q.BARO_D_E, Q.BARO_D_R, Q.BARO_D_V, Q.BARO_D_TS,
+                                           Q.BARO_D_TV))
+_CONSTANT_SOURCES = _TIME_CONSTANTS + _DELAY_PARAMETERS
+
+
 @jit_inline
-def _delayed(x, start, write, delay_samples):
-    """The delay line at ``start`` read ``delay_samples`` samples before the newest entry
-    (at ``write``), interpolated linearly."""
-    i0 = int(np.floor(delay_samples))
-    frac = delay_samples - i0
+def _constants_hold(x, m, p, fs):
+    """True when the memory's per-run constants were made at sample rate ``fs`` from this
+    patient's parameters (a state carried to another rate or patient makes them anew)."""
+    same = x[m + Mem.KEY_FS] == fs
+    for i in range(len(_CONSTANT_SOURCES)):
+        same = same & (x[m + Mem.KEY + i] == p[_CONSTANT_SOURCES[i]])
+    return same
+
+
+@jit_inline
+def _make_constants(x, m, p, fs):
+    """The run's constants of (12)-(14) at sample rate ``fs``: each exact step's decay
+    exp(-dt/tau) and each delay in whole samples and a fraction of one (the same operations
+    as at every sample before, so the same bits), with the key they hold for."""
+    dt = 1.0 / fs
+    for i in range(len(_TIME_CONSTANTS)):
+        x[m + Mem.DECAY + i] = np.exp(-dt / p[_TIME_CONSTANTS[i]])
+    for i in range(len(_DELAY_PARAMETERS)):
+        delay_samples = p[_DELAY_PARAMETERS[i]] * fs
+        whole = int(np.floor(delay_samples))
+        x[m + Mem.LAG + i] = float(whole)
+        x[m + Mem.FRAC + i] = delay_samples - whole
+    for i in range(len(_CONSTANT_SOURCES)):
+        x[m + Mem.KEY + i] = p[_CONSTANT_SOURCES[i]]
+    x[m + Mem.KEY_FS] = fs
+
+
+@jit_inline
+def _delayed(x, m, start, write, i):
+    """The delay line at ``start`` read delay ``i`` (``Mem.LAG``, ``Mem.FRAC``) before the
+    newest entry (at ``write``), interpolated linearly."""
+    i0 = int(x[m + Mem.LAG + i])
+    frac = x[m + Mem.FRAC + i]
     a = x[start + (write - i0) % HISTORY]
     b = x[start + (write - i0 - 1) % HISTORY]
     return a + frac * (b - a)
@@ -600,40 +647,42 @@ def _firing(p, p_tilde):
 
 
 @jit_inline
-def _relax(y, target, tau, dt):
-    """One exact step of tau dy/dt = target - y over dt with the target held."""
-    a = np.exp(-dt / tau)
-    return a * y + (1.0 - a) * target
+def _relax(y, target, decay):
+    """One exact step of tau dy/dt = target - y over dt with the target held (``decay`` =
+    exp(-dt/tau))."""
+    return decay * y + (1.0 - decay) * target
 
 
 @jit_inline
 def advance_memory(x, m, p, u, fs):
     """(12)-(14) over one sample period, from the state ``x`` at its end."""
     if p[Q.BAROREFLEX] > 0.5:
-        dt = 1.0 / fs
+        if not _constants_hold(x, m, p, fs):
+            _make_constants(x, m, p, fs)
+        decay = m + Mem.DECAY
         p_cs = p[Par.EAO] * (x[St.V_AO] - p[Par.VUAO]) + p[Par.PTHOR]
         r = p[Dr.TZP]
-        z = _relax(x[m + Mem.Z], (1.0 - r) * p_cs, p[Q.BARO_TAU_P], dt)
+        z = _relax(x[m + Mem.Z], (1.0 - r) * p_cs, x[decay])
         x[m + Mem.Z] = z
         fes, fev = _firing(p, z + r * p_cs)
         w = int(x[m + Mem.WRITE])
         x[m + Mem.FES + w] = fes
         x[m + Mem.FEV + w] = fev
         fes_min = p[Q.BARO_FES_MIN]
-        f_e = _delayed(x, m + Mem.FES, w, p[Q.BARO_D_E] * fs)
-        f_r = _delayed(x, m + Mem.FES, w, p[Q.BARO_D_R] * fs)
-        f_v = _delayed(x, m + Mem.FES, w, p[Q.BARO_D_V] * fs)
-        f_ts = _delayed(x, m + Mem.FES, w, p[Q.BARO_D_TS] * fs)
-        f_tv = _delayed(x, m + Mem.FEV, w, p[Q.BARO_D_TV] * fs)
+        f_e = _delayed(x, m, m + Mem.FES, w, 0)
+        f_r = _delayed(x, m, m + Mem.FES, w, 1)
+        f_v = _delayed(x, m, m + Mem.FES, w, 2)
+        f_ts = _delayed(x, m, m + Mem.FES, w, 3)
+        f_tv = _delayed(x, m, m + Mem.FEV, w, 4)
         x[m + Mem.Y_E] = _relax(x[m + Mem.Y_E], np.log(max(f_e - fes_min, 0.0) + 1.0),
-                                p[Q.BARO_TAU_E], dt)
+                                x[decay + 1])
         x[m + Mem.Y_R] = _relax(x[m + Mem.Y_R], np.log(max(f_r - fes_min, 0.0) + 1.0),
-                                p[Q.BARO_TAU_R], dt)
+                                x[decay + 2])
         x[m + Mem.Y_V] = _relax(x[m + Mem.Y_V], np.log(max(f_v - fes_min, 0.0) + 1.0),
-                                p[Q.BARO_TAU_V], dt)
+                                x[decay + 3])
         x[m + Mem.Y_TS] = _relax(x[m + Mem.Y_TS], np.log(max(f_ts - fes_min, 0.0) + 1.0),
-                                 p[Q.BARO_TAU_TS], dt)
-        x[m + Mem.Y_TV] = _relax(x[m + Mem.Y_TV], f_tv, p[Q.BARO_TAU_TV], dt)
+                                 x[decay + 4])
+        x[m + Mem.Y_TV] = _relax(x[m + Mem.Y_TV], f_tv, x[decay + 5])
         x[m + Mem.WRITE] = float((w + 1) % HISTORY)
 
 

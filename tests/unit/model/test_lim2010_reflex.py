@@ -166,3 +166,36 @@ def test_a_delay_longer_than_the_history_is_refused():
     v = ParameterSet.preset("clinical").replace(baro_d_v=20.0)
     with pytest.raises(InputError, match="baro_d_v"):
         vl.Simulation(v, "baseline", preload=None, speed_rpm=2400.0, duration_s=5.0).run()
+
+
+def test_memory_layout_holds_each_run_constant_once():
+    # the key holds every parameter the constants are made from, then the six decays
+    # (filter and five activities) and the five delays' whole samples and fractions
+    assert rx.Mem.DECAY - rx.Mem.KEY == len(rx._CONSTANT_SOURCES) == 11
+    assert rx.Mem.LAG - rx.Mem.DECAY == len(rx._TIME_CONSTANTS) == 6
+    assert rx.Mem.FRAC - rx.Mem.LAG == rx.Mem.FES - rx.Mem.FRAC == len(rx._DELAY_PARAMETERS)
+    v = ParameterSet.preset("clinical")
+    assert v.model.initial_memory(v)[rx.Mem.KEY_FS] == 0.0       # no constants yet
+
+
+def test_memory_carried_to_another_patient_makes_its_constants_anew():
+    # a final state's memory holds the constants of its own patient; continued by a patient
+    # with other time constants and delays, the run must be the one that makes them afresh
+    v = ParameterSet.preset("clinical")
+    first = vl.Simulation(v, "baseline", preload=None, speed_rpm=2400.0,
+                          duration_s=6.0).run()
+    x0 = first.final_state.copy()
+    m = x0.shape[0] - rx.N_MEMORY
+    assert x0[m + rx.Mem.KEY_FS] == 200.0
+    assert x0[m + rx.Mem.DECAY + 1] == np.exp(-(1.0 / 200.0) / v["baro_tau_e"])
+    other = v.replace(baro_tau_e=4.0, baro_d_r=1.5, baro_tau_tv=1.0)
+    fresh = x0.copy()
+    fresh[m + rx.Mem.KEY_FS] = 0.0
+    carried = vl.Simulation(other, "baseline", preload=None, speed_rpm=2400.0,
+                            duration_s=4.0, x0=x0).run()
+    made = vl.Simulation(other, "baseline", preload=None, speed_rpm=2400.0,
+                         duration_s=4.0, x0=fresh).run()
+    kept = vl.Simulation(v, "baseline", preload=None, speed_rpm=2400.0,
+                         duration_s=4.0, x0=x0).run()
+    assert np.array_equal(carried.channels, made.channels, equal_nan=True)
+    assert not np.array_equal(carried.channels, kept.channels, equal_nan=True)
