@@ -50,9 +50,10 @@ def test_the_toy_pump_changes_the_numbers_and_the_ventrassist_ones_do_not():
     assert not np.allclose(ventrassist.signal("q_pump_ml_s"), toy.signal("q_pump_ml_s"))
 
 
-@pytest.mark.parametrize("pump", ["ventrassist", LinearPump])
-def test_a_circulation_model_defined_outside_the_package_runs_in_the_closed_loop(pump):
-    patient = _toy_patient(pump)
+def test_a_circulation_model_defined_outside_the_package_runs_in_the_closed_loop():
+    # on the VentrAssist: the toy pump runs on lim2010 above, and each block combination
+    # costs the suite a compile of its own (about a minute on a cold cache)
+    patient = _toy_patient("ventrassist")
     res = vl.Simulation(patient, "rsa-increase", "pid", **SHORT).run()
     assert res.meta["model"] == "toy-windkessel"
     p_ao = res.signal("p_ao_mmHg")[int(25 * res.fs):]

@@ -639,6 +639,9 @@ def run_open_loop(x, p, inputs, rpm, fs, substeps, rec, beats, states, status):
     W_owned = new_lanes()
     W = borrow(W_owned)
     bind_lane(W, 0, x, p, u, phase, h)
+    # an int64, not the literal 1: the closed loop's integrate_lanes(W, n_vec), compiled once
+    # for both loops (a literal argument is a type of its own: a second compile of the plant)
+    one_lane = np.int64(1)
     for k in range(n):
         for j in range(inputs.shape[1]):
             u[j] = inputs[k, j]
@@ -658,7 +661,7 @@ def run_open_loop(x, p, inputs, rpm, fs, substeps, rec, beats, states, status):
             for i in range(N_STATES):
                 states[k, i] = x[i]
         start_lane_sample(W, 0, x, acc, substeps)
-        integrate_lanes(W, 1)
+        integrate_lanes(W, one_lane)
         phase = finish_lane_sample(W, 0, x, u, k / fs, beats, acc)
         model_advance_memory(x, X_MEM, p, u, fs)
         code = check_state(x)
