@@ -168,6 +168,8 @@ def _cmd_tune(controller: str):
         changes = {"update": args.update} if args.update else {}
         if args.pump is not None:            # --pump: train on that pump's patients
             changes["pump"] = args.pump
+        if args.preset is not None:          # --preset: train on that preset's cohort
+            changes["preset"] = args.preset
         result = tune_controller(controller, patients=args.patients, scenario=args.scenario,
                                  seed=args.seed, out=args.out,
                                  max_evaluations=args.max_evaluations,
@@ -275,6 +277,10 @@ def _add_tune_options(p) -> None:
     p.add_argument("--pump", default=None,
                    help="the pump the training patients run on (default: the preset's own); "
                         "the tuned entry's provenance names it")
+    p.add_argument("--preset", default=None,
+                   help=f"nominal patient the training cohort varies around (default "
+                        f"{StudyConfig().preset}, the study's); the tuned entry's provenance "
+                        f"and command name it")
     p.add_argument("--out", required=True, help="settings TOML to write")
 
 

@@ -84,7 +84,12 @@ def print_text(result) -> None:
               f"start ({rs['patients_measured']} measured; conditions {cfg.cohort_conditions})")
         print(f"  right side: RAP < PA diastolic {_pct(rs.get('sup_rap_below_pad'))}, PA systolic "
               f"in range {_pct(rs.get('sup_pa_systolic'))}, both "
-              f"{_pct(rs.get('every_right_side_criterion'))}")
+              f"{_pct(rs.get('every_right_side_criterion'))} (PA systolic: the check's range)")
+        print(f"  inclusion rule's right side ({rs.get('rule_right_side')}): RAP < PA "
+              f"diastolic {_pct(rs.get('rule_rap_below_pad'))}, PA systolic in the rule's "
+              f"range {_pct(rs.get('rule_pa_systolic'))}, both "
+              f"{_pct(rs.get('rule_every_right_side_criterion'))}; largest RAP - PA diastolic "
+              f"{rs.get('max_rap_minus_pad_mmHg', float('nan')):.2f} mmHg")
         for x in rs.get("not_measured", []):
             print(f"  not measured: {x}")
         print(f"  {'check':32s} {'median':>9s} {'IQR':>21s} {'in range':>9s}")

@@ -63,6 +63,13 @@ class PatientParameterSets:
     spread: float = 0.2
     source: str = ""
     model: str = DEFAULT_MODEL
+    #: the file's ``[inclusion]`` table (right-side criteria), None: the paper's rule
+    inclusion: "InclusionRule | None" = None
+
+    def inclusion_rule(self) -> "InclusionRule":
+        """The inclusion rule of this cohort: the paper's, plus the file's right-side
+        criteria when it has an ``[inclusion]`` table."""
+        return self.inclusion if self.inclusion is not None else InclusionRule()
 
     @classmethod
     def paper(cls) -> "PatientParameterSets":
@@ -82,7 +89,7 @@ class PatientParameterSets:
         return cls.from_toml(_data_dir() / f"{name}.toml")
 
     #: The top-level keys of a patient-parameters file.
-    FILE_KEYS = frozenset({"scenarios", "spread", "source", "model"})
+    FILE_KEYS = frozenset({"scenarios", "spread", "source", "model", "inclusion"})
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "PatientParameterSets":
@@ -116,7 +123,9 @@ class PatientParameterSets:
                 raise InputError(f"{path.name}: scenarios.{name}: unknown parameter(s) "
                                  f"{', '.join(bad)} of the {model} model")
             varied[name] = tuple(sorted(set(plist), key=order.__getitem__))
-        return cls(varied, float(spread), str(doc.get("source", path.name)), model)
+        inclusion = (InclusionRule.from_table(doc["inclusion"], path.name)
+                     if "inclusion" in doc else None)
+        return cls(varied, float(spread), str(doc.get("source", path.name)), model, inclusion)
 
     def for_scenario(self, scenario: str) -> tuple[str, ...]:
         """Parameters varied in ``scenario`` (InputError if the scenario is not covered)."""
@@ -184,6 +193,15 @@ class InclusionRule:
     the pump (vadlab's choice; the paper states none): MAP 60-110 mmHg, output (aortic valve
     plus pump) 3.0-8.0 L/min.
 
+    A cohort file may add the right-side criteria (its ``[inclusion]`` table, issue 20; the
+    ``clinical`` cohort does, Table III's does not, so the paper's cohort is unchanged):
+
+    * ``rap_below_pa_diastolic``: mean RAP below the mean beat-minimum PA pressure.  RAP
+      above PA diastolic pressure means the RV does not raise the pressure above the atrium
+      through the cardiac cycle -- the RV failure the inclusion rule exists to exclude;
+    * ``pa_systolic_mmHg``: a range of the mean beat-maximum PA pressure (the file states
+      its source; the clinical cohort's is the supported patients' published spread).
+
     Attributes
     ----------
     lvedp_mmHg : tuple of float
@@ -194,6 +212,12 @@ class InclusionRule:
         False rejects a patient with a suction beat in the window.
     window_s : float
         Averaging window before the controller start (s).
+    rap_below_pa_diastolic : bool
+        True rejects a patient whose mean RAP is not below its PA diastolic pressure.
+    pa_systolic_mmHg : tuple of float or None
+        Range of PA systolic pressure (None: not checked).
+    source : str
+        Where the right-side criteria come from (empty for the paper's rule).
     """
 
     lvedp_mmHg: tuple = (3.0, 15.0)
@@ -201,20 +225,68 @@ class InclusionRule:
     output_l_min: tuple = (3.0, 8.0)
     allow_suction: bool = False
     window_s: float = 10.0
+    rap_below_pa_diastolic: bool = False
+    pa_systolic_mmHg: tuple | None = None
+    source: str = ""
+
+    #: The keys of a cohort file's ``[inclusion]`` table.
+    FILE_KEYS = frozenset({"rap_below_pa_diastolic", "pa_systolic_mmHg", "source"})
+
+    @classmethod
+    def from_table(cls, table: dict, where: str) -> "InclusionRule":
+        """The paper's rule plus the right-side criteria of a cohort file's ``[inclusion]``
+        table (``where`` names the file in the one-line messages)."""
+        if not isinstance(table, dict):
+            raise InputError(f"{where}: inclusion must be a table, got {show(table)}")
+        unknown = set(table) - cls.FILE_KEYS
+        if unknown:
+            raise InputError(f"{where}: inclusion: unknown key(s) {', '.join(sorted(unknown))} "
+                             f"(known: {', '.join(sorted(cls.FILE_KEYS))})")
+        below = table.get("rap_below_pa_diastolic", False)
+        if not isinstance(below, bool):
+            raise InputError(f"{where}: inclusion.rap_below_pa_diastolic must be true or "
+                             f"false, got {show(below)}")
+        pas = table.get("pa_systolic_mmHg")
+        if pas is not None:
+            if (not isinstance(pas, list) or len(pas) != 2
+                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                               and np.isfinite(v) for v in pas) or not pas[0] < pas[1]):
+                raise InputError(f"{where}: inclusion.pa_systolic_mmHg must be [low, high] "
+                                 f"mmHg with low < high, got {show(pas)}")
+            pas = (float(pas[0]), float(pas[1]))
+        source = table.get("source", "")
+        if (below or pas is not None) and not (isinstance(source, str) and source.strip()):
+            raise InputError(f"{where}: inclusion.source must name where the right-side "
+                             f"criteria come from")
+        return cls(rap_below_pa_diastolic=below, pa_systolic_mmHg=pas, source=str(source))
+
+    @property
+    def right_side(self) -> bool:
+        """True if the rule checks a right-side criterion."""
+        return self.rap_below_pa_diastolic or self.pa_systolic_mmHg is not None
 
     def reasons(self, lvedp: float, map_mmHg: float, output_l_min: float,
-                suction: bool) -> list[str]:
-        """Why a patient with these values at the controller start is rejected (empty: in)."""
+                suction: bool, rap_mmHg: float = np.nan, pa_systolic_mmHg: float = np.nan,
+                pa_diastolic_mmHg: float = np.nan) -> list[str]:
+        """Why a patient with these values at the controller start is rejected (empty: in).
+        The right-side values are needed only when the rule checks them."""
         out = []
-        for name, value, (lo, hi) in (("lvedp", lvedp, self.lvedp_mmHg),
-                                      ("map", map_mmHg, self.map_mmHg),
-                                      ("output", output_l_min, self.output_l_min)):
+        ranges = [("lvedp", lvedp, self.lvedp_mmHg), ("map", map_mmHg, self.map_mmHg),
+                  ("output", output_l_min, self.output_l_min)]
+        if self.pa_systolic_mmHg is not None:
+            ranges.append(("pa_systolic", pa_systolic_mmHg, self.pa_systolic_mmHg))
+        for name, value, (lo, hi) in ranges:
             if not np.isfinite(value):
                 out.append(f"{name}_missing")
             elif value < lo:
                 out.append(f"{name}_low")
             elif value > hi:
                 out.append(f"{name}_high")
+        if self.rap_below_pa_diastolic:
+            if not (np.isfinite(rap_mmHg) and np.isfinite(pa_diastolic_mmHg)):
+                out.append("rap_or_pa_diastolic_missing")
+            elif not rap_mmHg < pa_diastolic_mmHg:
+                out.append("rap_above_pa_diastolic")
         if suction and not self.allow_suction:
             out.append("suction")
         return out

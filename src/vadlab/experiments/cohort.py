@@ -56,7 +56,10 @@ class CohortPatient:
 
 
 def start_indices(trunk: ClosedLoopRun, window_s: float) -> dict:
-    """Measured LVEDP, MAP, total output and suction at the controller start."""
+    """Measured LVEDP, MAP, total output and suction at the controller start, and the
+    right-side values of the inclusion rule: mean RAP, PA systolic and diastolic pressure
+    (the means of each complete beat's highest and lowest PA pressure in the window, as
+    :func:`vadlab.experiments.hemodynamics.catheter_indices` measures them)."""
     fs = trunk.settings.fs
     k = trunk.samples_done + int(trunk.loop[Loop.RESUME] > 0.5)
     k0 = max(0, k - int(round(window_s * fs)))
@@ -65,18 +68,31 @@ def start_indices(trunk: ClosedLoopRun, window_s: float) -> dict:
     onsets = trunk.beats[:, Beat.ONSET_TIME]
     in_window = (onsets >= t0) & (onsets < t1)
     suction = bool(np.nansum(trunk.beats[in_window, Beat.SUCTION]) > 0)
+    pas = pad = np.nan
+    if len(rec):
+        pa = rec[:, Ch.P_PA]
+        first = np.flatnonzero(in_window)
+        # complete beats: from one onset in the window to the next
+        edges = np.round((onsets[first] - t0) * fs).astype(int) if len(first) else []
+        beats = [pa[a:b] for a, b in zip(edges[:-1], edges[1:]) if b > a]
+        if beats:
+            pas = float(np.mean([b.max() for b in beats]))
+            pad = float(np.mean([b.min() for b in beats]))
     return {
         "lvedp_mmHg": float(trunk.loop[Loop.LVEDP_HELD]),
         "map_mmHg": float(rec[:, Ch.P_AO].mean()) if len(rec) else np.nan,
         "output_l_min": float((rec[:, Ch.Q_AV] + rec[:, Ch.Q_PUMP]).mean() * ML_S_TO_L_MIN)
         if len(rec) else np.nan,
         "suction": suction,
+        "rap_mmHg": float(rec[:, Ch.P_RA].mean()) if len(rec) else np.nan,
+        "pa_systolic_mmHg": pas,
+        "pa_diastolic_mmHg": pad,
     }
 
 
 def cohort_patient(base: ParameterSet, seed: int, scenario: str, index: int,
                    sets: PatientParameterSets, protocol: Protocol, noise: np.ndarray,
-                   cohort: str = "accepted", rule: InclusionRule = InclusionRule(),
+                   cohort: str = "accepted", rule: InclusionRule | None = None,
                    settings: SolverSettings = SolverSettings(), sensor=None, supervisor=None,
                    max_attempts: int = MAX_ATTEMPTS) -> CohortPatient:
     """Patient ``index`` of ``scenario`` and its trunk (see the module docstring).
@@ -96,7 +112,7 @@ def cohort_patient(base: ParameterSet, seed: int, scenario: str, index: int,
 
 def cohort_patients(base: ParameterSet, seed: int, scenario: str, indices, sets:
                     PatientParameterSets, protocol: Protocol, noises, cohort: str = "accepted",
-                    rule: InclusionRule = InclusionRule(),
+                    rule: InclusionRule | None = None,
                     settings: SolverSettings = SolverSettings(), sensors=None,
                     supervisors=None, max_attempts: int = MAX_ATTEMPTS,
                     preload: str | None = None) -> list:
@@ -114,7 +130,7 @@ def cohort_patients(base: ParameterSet, seed: int, scenario: str, indices, sets:
 
 def cohort_patients_of(base: ParameterSet, seed: int, pairs, sets: PatientParameterSets,
                        protocol: Protocol, noises, cohort: str = "accepted",
-                       rule: InclusionRule = InclusionRule(),
+                       rule: InclusionRule | None = None,
                        settings: SolverSettings = SolverSettings(), sensors=None,
                        supervisors=None, max_attempts: int = MAX_ATTEMPTS,
                        preload: str | None = None) -> list:
@@ -123,6 +139,8 @@ def cohort_patients_of(base: ParameterSet, seed: int, pairs, sets: PatientParame
     episodes are drawn from several scenarios)."""
     if cohort not in COHORT_RULES:
         raise InputError(f"cohort: must be one of {', '.join(COHORT_RULES)}, got {cohort!r}")
+    if rule is None:                    # the cohort's own: the paper's, plus its file's
+        rule = sets.inclusion_rule()
     pairs = list(pairs)
     n = len(pairs)
     sensors = list(sensors) if sensors is not None else [None] * n
@@ -167,7 +185,8 @@ def cohort_patients_of(base: ParameterSet, seed: int, pairs, sets: PatientParame
                 out[k] = CohortPatient(params, factors, trunk, 0, [], idx)
                 continue
             reasons = rule.reasons(idx["lvedp_mmHg"], idx["map_mmHg"], idx["output_l_min"],
-                                   idx["suction"])
+                                   idx["suction"], idx["rap_mmHg"], idx["pa_systolic_mmHg"],
+                                   idx["pa_diastolic_mmHg"])
             if not reasons:
                 out[k] = CohortPatient(params, factors, trunk, attempt, rejections[k], idx)
             else:

@@ -262,7 +262,7 @@ def write_tuned(path, controller: str, result: dict) -> Path:
            f"{'all' if len(scen) == 6 else ','.join(scen)} --seed {result['seed']} "
            f"--speed-weight {result['speed_weight']:g} --max-evaluations "
            f"{result['max_evaluations']} --update {result['protocol']['update']} "
-           f"--out {path.name}")
+           f"{_preset_option(result)}--out {path.name}")
     tr, pp = result["training"], result["paper_training"]
     entry = {
         "kind": spec["fixed"]["kind"],
@@ -282,6 +282,20 @@ def write_tuned(path, controller: str, result: dict) -> Path:
         **{k: v for k, v in spec["fixed"].items() if k != "kind"},
     }
     return write_text(path, tomli_w.dumps({spec["preset"]: entry}))
+
+
+def _preset_option(result: dict) -> str:
+    """``--preset NAME --pump NAME `` of the command that reproduces ``result`` (each only
+    when it is not the default -- the study's preset, that preset's own pump -- so a
+    default tuning's command reads as before)."""
+    default = StudyConfig()
+    out = ""
+    if result.get("preset", default.preset) != default.preset:
+        out += f"--preset {result['preset']} "
+    preset = result.get("preset", default.preset)
+    if result.get("pump") not in (None, replace(default, preset=preset).nominal_patient().pump.name):
+        out += f"--pump {result['pump']} "
+    return out
 
 
 def tuning_config(**changes) -> StudyConfig:

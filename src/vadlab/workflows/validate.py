@@ -276,6 +276,27 @@ def cohort_tables(records: list[dict], references: dict, roles=None
     return long, summary, sides
 
 
+def rule_right_side(records: list[dict], rule) -> dict:
+    """The inclusion rule's own right-side criteria judged on the cohort's measured values
+    at the controller start (``catheter_indices`` of each trunk, not the rule's values): the
+    rule's text, the share of measured patients with RAP below PA diastolic pressure, with
+    PA systolic in the rule's range, with both, and the largest RAP - PA diastolic."""
+    ok = [r["measurements"]["on_support"] for r in records if r["status"] == "ok"]
+    rap = np.array([m["rap_mmHg"] for m in ok], dtype=float)
+    pad = np.array([m["pa_diastolic_mmHg"] for m in ok], dtype=float)
+    pas = np.array([m["pa_systolic_mmHg"] for m in ok], dtype=float)
+    lo, hi = rule.pa_systolic_mmHg or (-np.inf, np.inf)
+    below, in_range = rap < pad, (pas >= lo) & (pas <= hi)
+    text = "; ".join(([f"RAP < PA diastolic"] if rule.rap_below_pa_diastolic else [])
+                     + ([f"PA systolic {lo:g}-{hi:g} mmHg"] if rule.pa_systolic_mmHg else []))
+    share = (lambda a: float(a.mean())) if len(ok) else (lambda a: float("nan"))
+    return {"rule_right_side": text or "none (the paper's rule)",
+            "rule_rap_below_pad": share(below), "rule_pa_systolic": share(in_range),
+            "rule_every_right_side_criterion": share(below & in_range),
+            "rule_pa_systolic_range_mmHg": [float(lo), float(hi)],
+            "max_rap_minus_pad_mmHg": float(np.max(rap - pad)) if len(ok) else float("nan")}
+
+
 # ---------------------------------------------------------------------------- running
 
 @dataclass
@@ -307,6 +328,8 @@ def validate(config: ValidateConfig, progress=None) -> Validation:
             records, refs, roles)
         result.right_side["attempts_mean"] = float(np.mean(
             [r["attempts"] for r in records if r["attempts"] is not None] or [np.nan]))
+        rule = read_study_inputs(config.study_config()).patient_sets.inclusion_rule()
+        result.right_side.update(rule_right_side(records, rule))
     result.wall_s = time.perf_counter() - t0
     return result
 
@@ -379,7 +402,13 @@ def markdown(result: Validation) -> str:
                   f"{_pct(rs.get('sup_rap_below_pad'))}, PA systolic in range in "
                   f"{_pct(rs.get('sup_pa_systolic'))}, both in "
                   f"{_pct(rs.get('every_right_side_criterion'))} of "
-                  f"{rs.get('patients_measured')} patients.", "",
+                  f"{rs.get('patients_measured')} patients (PA systolic judged against "
+                  f"the sup_pa_systolic check's range). The inclusion rule's right-side "
+                  f"criteria ({rs.get('rule_right_side')}): RAP < PA diastolic in "
+                  f"{_pct(rs.get('rule_rap_below_pad'))}, PA systolic in the rule's range in "
+                  f"{_pct(rs.get('rule_pa_systolic'))}, both in "
+                  f"{_pct(rs.get('rule_every_right_side_criterion'))}; largest RAP - PA "
+                  f"diastolic {rs.get('max_rap_minus_pad_mmHg', float('nan')):.2f} mmHg.", "",
                   *[f"- not measured: {x}" for x in rs.get("not_measured", [])],
                   *([""] if rs.get("not_measured") else []),
                   "| check | median | IQR | in range | n |", "|---|---|---|---|---|"]
