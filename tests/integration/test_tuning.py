@@ -36,8 +36,11 @@ def test_tuning_improves_on_the_paper_values_and_writes_a_preset(tmp_path, contr
 
 def test_shipped_tuned_presets_record_their_command():
     presets = load_controller_presets()
-    for name in ("pid", "mfac-tuned"):
+    for name in ("pid", "mfac-tuned", "pid-clinical", "mfac-clinical"):
         assert "Command: vadlab tune-" in presets[name]["provenance"]
+    for name in ("pid-clinical", "mfac-clinical"):      # tuned on the clinical cohort
+        assert "preset clinical" in presets[name]["provenance"]
+        assert "--preset clinical " in presets[name]["provenance"]
 
 
 def test_tune_pid_bad_input(tmp_path, capsys):
@@ -70,3 +73,21 @@ def test_a_bound_the_optimum_sits_on_is_moved_out(monkeypatch):
     assert res["bound_extensions"] >= 1 and res["log10_bounds"]["kp"][1] >= 4.5
     assert res["kp"] == pytest.approx(10 ** 4.2, rel=0.1)
     assert res["bounds_active"] == []
+
+
+def test_the_recorded_command_names_a_preset_other_than_the_studys():
+    from vadlab.model.parameters import nominal_patient
+    from vadlab.workflows.controller_tuning import _preset_option
+
+    own = nominal_patient("clinical").pump.name
+    assert _preset_option({"preset": "clinical", "pump": own}) == "--preset clinical "
+    assert _preset_option({"preset": "lvad", "pump": nominal_patient("lvad").pump.name}) == ""
+    other = "heartmate3" if own != "heartmate3" else "ventrassist"
+    assert _preset_option({"preset": "clinical", "pump": other}) == \
+        f"--preset clinical --pump {other} "
+
+
+def test_tune_pid_takes_the_preset_it_trains_on(tmp_path, capsys):
+    assert main(["tune-pid", "--preset", "no-such-patient", "--out",
+                 str(tmp_path / "g.toml")]) == 2
+    assert "no-such-patient" in capsys.readouterr().err

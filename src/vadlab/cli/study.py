@@ -200,11 +200,13 @@ def add_study_options(p) -> None:
                    help="controller every other one is compared with (Wilcoxon signed-rank "
                         "on paired SAE); default pid if in the study, else the last one")
     p.add_argument("--pid-gains", default=None,
-                   help=f"tuned, paper (the printed gains as parallel-form kp, ki, kd) or "
+                   help=f"tuned (on the lvad cohort), clinical (tuned on the clinical "
+                        f"cohort), paper (the printed gains as parallel-form kp, ki, kd) or "
                         f"paper-ideal (the printed P, I, D in the ideal form P(1 + I/s + Ds)) "
                         f"(default {d.pid_gains})")
     p.add_argument("--mfac-values", default=None,
-                   help=f"paper or tuned (default {d.mfac_values})")
+                   help=f"paper, tuned (on the lvad cohort) or clinical (tuned on the "
+                        f"clinical cohort) (default {d.mfac_values})")
     p.add_argument("--mfac-update", default=None,
                    help=f"per-sample, per-beat or inner:N (default {d.mfac_update})")
     p.add_argument("--mfac-speed-unit", default=None,

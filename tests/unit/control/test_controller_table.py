@@ -23,7 +23,8 @@ SRC = Path(presets.__file__).resolve().parents[1]
 #: The names users type and results files hold: they must not change.
 NAMES = ("constant", "mfac", "pid", "pid-paper", "pid-paper-ideal", "mfac-pfdl", "mfac-ffdl",
          "mfac-tuned", "starling-preload", "starling-ir", "starling-linear", "pulsatility",
-         "dp-aorta-atrium", "dp-pump", "lap", "suction-avoiding")
+         "dp-aorta-atrium", "dp-pump", "lap", "suction-avoiding", "pid-clinical",
+         "mfac-clinical")
 
 
 def test_the_table_is_keyed_by_the_registry_names():
@@ -56,9 +57,12 @@ def test_every_other_view_is_derived_from_the_table():
         "pulsatility", "dp-aorta-atrium", "dp-pump", "lap", "suction-avoiding")
     assert registry.BENCHMARK_CONTROLLERS == tuple(n for n, e in table.items() if e.get("benchmark"))
     assert study_config.PID_GAIN_SETS == {"tuned": "pid", "paper": "pid-paper",
-                                          "paper-ideal": "pid-paper-ideal"}
-    assert study_config.MFAC_VALUE_SETS == {"paper": "mfac", "tuned": "mfac-tuned"}
-    assert set(study_config.MFAC_KINDS) == {"mfac", "mfac-pfdl", "mfac-ffdl", "mfac-tuned"}
+                                          "paper-ideal": "pid-paper-ideal",
+                                          "clinical": "pid-clinical"}
+    assert study_config.MFAC_VALUE_SETS == {"paper": "mfac", "tuned": "mfac-tuned",
+                                            "clinical": "mfac-clinical"}
+    assert set(study_config.MFAC_KINDS) == {"mfac", "mfac-pfdl", "mfac-ffdl", "mfac-tuned",
+                                            "mfac-clinical"}
     assert all(type(registry.create(n)) in MFAC_FORMS for n in study_config.MFAC_KINDS)
     assert figures.controller_style("mfac") == {"color": "tab:red", "linestyle": "-",
                                                 "label": "MFAC"}
