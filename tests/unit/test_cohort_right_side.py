@@ -95,3 +95,21 @@ def test_the_rule_measures_the_right_side_at_the_controller_start():
     assert clinical_rule().reasons(idx["lvedp_mmHg"], idx["map_mmHg"], idx["output_l_min"],
                                    idx["suction"], idx["rap_mmHg"], idx["pa_systolic_mmHg"],
                                    idx["pa_diastolic_mmHg"]) == []
+
+
+def test_validate_judges_the_rules_own_criteria_on_the_measured_cohort():
+    from vadlab.workflows.validate import rule_right_side
+
+    def rec(rap, pas, pad, status="ok"):
+        return {"status": status, "measurements": {"on_support": {
+            "rap_mmHg": rap, "pa_systolic_mmHg": pas, "pa_diastolic_mmHg": pad}}}
+
+    records = [rec(5.0, 38.0, 15.0), rec(16.0, 38.0, 15.0), rec(5.0, 70.0, 15.0),
+               rec(5.0, 38.0, 15.0), rec(99.0, 99.0, 0.0, status="SimulationError: x")]
+    out = rule_right_side(records, clinical_rule())
+    assert out["rule_rap_below_pad"] == 0.75 and out["rule_pa_systolic"] == 0.75
+    assert out["rule_every_right_side_criterion"] == 0.5
+    assert out["max_rap_minus_pad_mmHg"] == 1.0          # the failed record is not judged
+    paper = rule_right_side(records, InclusionRule())
+    assert paper["rule_right_side"].startswith("none")
+    assert np.isnan(paper["rule_every_right_side_criterion"])

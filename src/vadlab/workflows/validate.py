@@ -285,16 +285,25 @@ def rule_right_side(records: list[dict], rule) -> dict:
     rap = np.array([m["rap_mmHg"] for m in ok], dtype=float)
     pad = np.array([m["pa_diastolic_mmHg"] for m in ok], dtype=float)
     pas = np.array([m["pa_systolic_mmHg"] for m in ok], dtype=float)
-    lo, hi = rule.pa_systolic_mmHg or (-np.inf, np.inf)
-    below, in_range = rap < pad, (pas >= lo) & (pas <= hi)
-    text = "; ".join(([f"RAP < PA diastolic"] if rule.rap_below_pa_diastolic else [])
+    nan = float("nan")
+    share = (lambda a: float(a.mean())) if len(ok) else (lambda a: nan)
+    checked = []
+    out = {"rule_rap_below_pad": nan, "rule_pa_systolic": nan}
+    if rule.rap_below_pa_diastolic:
+        checked.append(rap < pad)
+        out["rule_rap_below_pad"] = share(checked[-1])
+    if rule.pa_systolic_mmHg is not None:
+        lo, hi = rule.pa_systolic_mmHg
+        checked.append((pas >= lo) & (pas <= hi))
+        out["rule_pa_systolic"] = share(checked[-1])
+        out["rule_pa_systolic_range_mmHg"] = [float(lo), float(hi)]
+    text = "; ".join((["RAP < PA diastolic"] if rule.rap_below_pa_diastolic else [])
                      + ([f"PA systolic {lo:g}-{hi:g} mmHg"] if rule.pa_systolic_mmHg else []))
-    share = (lambda a: float(a.mean())) if len(ok) else (lambda a: float("nan"))
-    return {"rule_right_side": text or "none (the paper's rule)",
-            "rule_rap_below_pad": share(below), "rule_pa_systolic": share(in_range),
-            "rule_every_right_side_criterion": share(below & in_range),
-            "rule_pa_systolic_range_mmHg": [float(lo), float(hi)],
-            "max_rap_minus_pad_mmHg": float(np.max(rap - pad)) if len(ok) else float("nan")}
+    out["rule_right_side"] = text or "none (the paper's rule)"
+    out["rule_every_right_side_criterion"] = (share(np.logical_and.reduce(checked))
+                                              if checked else nan)
+    out["max_rap_minus_pad_mmHg"] = float(np.max(rap - pad)) if len(ok) else nan
+    return out
 
 
 # ---------------------------------------------------------------------------- running
