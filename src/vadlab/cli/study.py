@@ -168,6 +168,8 @@ def _cmd_tune(controller: str):
         changes = {"update": args.update} if args.update else {}
         if args.pump is not None:            # --pump: train on that pump's patients
             changes["pump"] = args.pump
+        if args.preset is not None:          # --preset: train on that preset's cohort
+            changes["preset"] = args.preset
         result = tune_controller(controller, patients=args.patients, scenario=args.scenario,
                                  seed=args.seed, out=args.out,
                                  max_evaluations=args.max_evaluations,
@@ -198,11 +200,13 @@ def add_study_options(p) -> None:
                    help="controller every other one is compared with (Wilcoxon signed-rank "
                         "on paired SAE); default pid if in the study, else the last one")
     p.add_argument("--pid-gains", default=None,
-                   help=f"tuned, paper (the printed gains as parallel-form kp, ki, kd) or "
+                   help=f"tuned (on the lvad cohort), clinical (tuned on the clinical "
+                        f"cohort), paper (the printed gains as parallel-form kp, ki, kd) or "
                         f"paper-ideal (the printed P, I, D in the ideal form P(1 + I/s + Ds)) "
                         f"(default {d.pid_gains})")
     p.add_argument("--mfac-values", default=None,
-                   help=f"paper or tuned (default {d.mfac_values})")
+                   help=f"paper, tuned (on the lvad cohort) or clinical (tuned on the "
+                        f"clinical cohort) (default {d.mfac_values})")
     p.add_argument("--mfac-update", default=None,
                    help=f"per-sample, per-beat or inner:N (default {d.mfac_update})")
     p.add_argument("--mfac-speed-unit", default=None,
@@ -275,6 +279,10 @@ def _add_tune_options(p) -> None:
     p.add_argument("--pump", default=None,
                    help="the pump the training patients run on (default: the preset's own); "
                         "the tuned entry's provenance names it")
+    p.add_argument("--preset", default=None,
+                   help=f"nominal patient the training cohort varies around (default "
+                        f"{StudyConfig().preset}, the study's); the tuned entry's provenance "
+                        f"and command name it")
     p.add_argument("--out", required=True, help="settings TOML to write")
 
 

@@ -276,6 +276,36 @@ def cohort_tables(records: list[dict], references: dict, roles=None
     return long, summary, sides
 
 
+def rule_right_side(records: list[dict], rule) -> dict:
+    """The inclusion rule's own right-side criteria judged on the cohort's measured values
+    at the controller start (``catheter_indices`` of each trunk, not the rule's values): the
+    rule's text, the share of measured patients with RAP below PA diastolic pressure, with
+    PA systolic in the rule's range, with both, and the largest RAP - PA diastolic."""
+    ok = [r["measurements"]["on_support"] for r in records if r["status"] == "ok"]
+    rap = np.array([m["rap_mmHg"] for m in ok], dtype=float)
+    pad = np.array([m["pa_diastolic_mmHg"] for m in ok], dtype=float)
+    pas = np.array([m["pa_systolic_mmHg"] for m in ok], dtype=float)
+    nan = float("nan")
+    share = (lambda a: float(a.mean())) if len(ok) else (lambda a: nan)
+    checked = []
+    out = {"rule_rap_below_pad": nan, "rule_pa_systolic": nan}
+    if rule.rap_below_pa_diastolic:
+        checked.append(rap < pad)
+        out["rule_rap_below_pad"] = share(checked[-1])
+    if rule.pa_systolic_mmHg is not None:
+        lo, hi = rule.pa_systolic_mmHg
+        checked.append((pas >= lo) & (pas <= hi))
+        out["rule_pa_systolic"] = share(checked[-1])
+        out["rule_pa_systolic_range_mmHg"] = [float(lo), float(hi)]
+    text = "; ".join((["RAP < PA diastolic"] if rule.rap_below_pa_diastolic else [])
+                     + ([f"PA systolic {lo:g}-{hi:g} mmHg"] if rule.pa_systolic_mmHg else []))
+    out["rule_right_side"] = text or "none (the paper's rule)"
+    out["rule_every_right_side_criterion"] = (share(np.logical_and.reduce(checked))
+                                              if checked else nan)
+    out["max_rap_minus_pad_mmHg"] = float(np.max(rap - pad)) if len(ok) else nan
+    return out
+
+
 # ---------------------------------------------------------------------------- running
 
 @dataclass
@@ -307,6 +337,8 @@ def validate(config: ValidateConfig, progress=None) -> Validation:
             records, refs, roles)
         result.right_side["attempts_mean"] = float(np.mean(
             [r["attempts"] for r in records if r["attempts"] is not None] or [np.nan]))
+        rule = read_study_inputs(config.study_config()).patient_sets.inclusion_rule()
+        result.right_side.update(rule_right_side(records, rule))
     result.wall_s = time.perf_counter() - t0
     return result
 
@@ -379,7 +411,13 @@ def markdown(result: Validation) -> str:
                   f"{_pct(rs.get('sup_rap_below_pad'))}, PA systolic in range in "
                   f"{_pct(rs.get('sup_pa_systolic'))}, both in "
                   f"{_pct(rs.get('every_right_side_criterion'))} of "
-                  f"{rs.get('patients_measured')} patients.", "",
+                  f"{rs.get('patients_measured')} patients (PA systolic judged against "
+                  f"the sup_pa_systolic check's range). The inclusion rule's right-side "
+                  f"criteria ({rs.get('rule_right_side')}): RAP < PA diastolic in "
+                  f"{_pct(rs.get('rule_rap_below_pad'))}, PA systolic in the rule's range in "
+                  f"{_pct(rs.get('rule_pa_systolic'))}, both in "
+                  f"{_pct(rs.get('rule_every_right_side_criterion'))}; largest RAP - PA "
+                  f"diastolic {rs.get('max_rap_minus_pad_mmHg', float('nan')):.2f} mmHg.", "",
                   *[f"- not measured: {x}" for x in rs.get("not_measured", [])],
                   *([""] if rs.get("not_measured") else []),
                   "| check | median | IQR | in range | n |", "|---|---|---|---|---|"]
