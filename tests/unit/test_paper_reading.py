@@ -14,7 +14,7 @@ import vadlab as vl
 from vadlab.cli.main import build_parser
 from vadlab.cli.common import explicit_options
 from vadlab.cli.sensitivity import options_from_args
-from vadlab.cli.study import config_from_args
+from vadlab.cli.study import config_from_args, print_paper_reading
 from vadlab.errors import InputError
 from vadlab.workflows import paper
 from vadlab.workflows.study.config import StudyConfig
@@ -88,6 +88,24 @@ def test_the_printout_lists_every_unstated_choice_with_its_value():
     assert "run length (--duration): 250 s" in text
     assert "nominal patient (--preset): lvad" in text
     assert not any(r.topic == "PID gains" for r in rows)       # printed by the paper
+
+
+def test_an_option_given_beside_paper_is_printed_as_given_not_as_the_reading():
+    text = "\n".join(paper.unstated_lines("study", given={"preset"}))
+    assert "nominal patient (--preset): as given on the command line" in text
+    assert "run length (--duration): 250 s" in text            # the others unchanged
+
+
+
+def test_study_paper_with_a_preset_prints_the_preset_as_given(capsys):
+    argv = ["study", "--paper", "--preset", "clinical", "--out", "x"]
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    args.given_options = explicit_options(parser, argv)
+    print_paper_reading(args, "study")
+    out = capsys.readouterr().out
+    assert "nominal patient (--preset): as given on the command line" in out
+    assert "nominal patient (--preset): lvad" not in out
 
 
 def test_api_study_paper():

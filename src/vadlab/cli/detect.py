@@ -188,7 +188,9 @@ def cmd_detect_eval(args) -> int:
         for name, value in paper.settings("detect-eval").items():
             if name not in given:
                 setattr(args, name, ",".join(value) if name == "scenarios" else value)
-        print("\n".join(paper.unstated_lines("detect-eval")), flush=True)
+        print("\n".join(paper.unstated_lines("detect-eval",
+                                             given=getattr(args, "given_options", set()))),
+              flush=True)
     if args.onset >= args.duration:
         raise InputError(f"onset: the scenario would start at {args.onset:g} s, at or after the end "
                          f"of each run (--duration {args.duration:g} s); nothing would change")

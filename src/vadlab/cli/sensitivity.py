@@ -5,7 +5,7 @@
     vadlab sensitivity --scenario all|NAME[,NAME] --method oat|morris|sobol
                        [--samples N] [--perturbation 0.2] [--parameters LIST]
                        [--levels 4] [--no-second-order] [--seed 1]
-                       [--workers N] [--scheduler ADDRESS] [--pid-gains tuned|paper|paper-ideal]
+                       [--workers N] [--scheduler ADDRESS] [--pid-gains tuned|clinical|paper|paper-ideal]
                        [--preset lvad] [--protocol FILE] --out DIR
 
 Every bad value ends with one line ``vadlab: error: <field>: ...`` and exit code 2, before
@@ -129,7 +129,9 @@ def cmd_sensitivity(args) -> int:
     """
     options = options_from_args(args)
     if getattr(args, "paper", False):
-        print("\n".join(paper.unstated_lines("sensitivity")), flush=True)
+        print("\n".join(paper.unstated_lines("sensitivity",
+                                             given=getattr(args, "given_options", set()))),
+              flush=True)
     workers = args.workers
     out = check_out_name(args.out)
     check_sensitivity_size(options, workers, args.scheduler)     # before --out is touched
@@ -186,7 +188,7 @@ def register(sub) -> None:
                    help="local worker processes (default: all cores)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address tcp://host:port")
     p.add_argument("--pid-gains", default="tuned",
-                   help="tuned (default), paper or paper-ideal (see vadlab study --help)")
+                   help="tuned (default), clinical, paper or paper-ideal (see vadlab study --help)")
     p.add_argument("--preset", default=None,
                    help="nominal parameter preset (default lvad, the study's)")
     add_block_options(p)

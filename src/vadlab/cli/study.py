@@ -133,7 +133,9 @@ def failed_runs_text(results) -> str:
 def print_paper_reading(args, command: str) -> None:
     """With ``--paper``: what the paper does not specify and what was chosen for it."""
     if getattr(args, "paper", False):
-        print("\n".join(paper.unstated_lines(command)), flush=True)
+        print("\n".join(paper.unstated_lines(command,
+                                             given=getattr(args, "given_options", set()))),
+              flush=True)
 
 
 def cmd_study(args) -> int:

@@ -104,16 +104,27 @@ def unstated(command: str) -> tuple[Reading, ...]:
     return tuple(r for r in readings() if command in r.commands and not r.stated)
 
 
-def unstated_lines(command: str, width: int = 100) -> list[str]:
-    """The printout of ``--paper``: what the paper does not specify and what was chosen."""
+def _given_by_user(row: Reading, command: str, given) -> bool:
+    """True if an option given beside ``--paper`` (its ``dest`` in ``given``) decides this
+    row: its own option, or a field the row sets for ``command``."""
+    dest = row.option.lstrip("-").replace("-", "_") if row.option.startswith("--") else None
+    return dest in given or any(key in given for key in row.sets.get(command, {}))
+
+
+def unstated_lines(command: str, width: int = 100, given=frozenset()) -> list[str]:
+    """The printout of ``--paper``: what the paper does not specify and what was chosen;
+    a row decided by an option given beside ``--paper`` (``given``: their ``dest``) says
+    so instead of printing the paper reading's value, which this run does not use."""
     rows = unstated(command)
     lines = [f"vadlab {command} --paper: the paper's patient reading, printed gains and "
              f"values, protocol and statistics.",
              f"The paper does not specify {len(rows)} things this run needs; chosen "
              f"(docs/assumptions.md gives each reason and alternative):"]
     for r in rows:
-        lines.extend(textwrap.wrap(f"- {r.topic} ({r.option}): {r.chosen}", width,
-                                   initial_indent="  ", subsequent_indent="    "))
+        text = (f"- {r.topic} ({r.option}): as given on the command line (the paper "
+                f"reading's choice, not used here: {r.chosen})"
+                if _given_by_user(r, command, given) else f"- {r.topic} ({r.option}): {r.chosen}")
+        lines.extend(textwrap.wrap(text, width, initial_indent="  ", subsequent_indent="    "))
     return lines
 
 
