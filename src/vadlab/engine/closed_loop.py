@@ -278,7 +278,14 @@ class ClosedLoopRun:
         """
         k_end = self._k_end(until_s)
         while self._needs_kernel(k_end):       # advance_together for one run, cheaper
-            _run_alone(self, k_end)
+            # a built-in controller's run alone shares the batches' kernel (LANES-tuples,
+            # padded: one compile for both); the alone kernel's 1-tuples are for controllers
+            # that come back to Python at every event, where unboxing 8-tuples would cost
+            # about 10 us a call
+            if self.runs_alone:
+                _run_alone(self, k_end)
+            else:
+                _run_lanes([self], [k_end])
             if self._reached(k_end):
                 break
         return self
@@ -449,15 +456,13 @@ def _run_lanes(runs: list, k_ends: list) -> None:
 
 
 def _run_alone(run, k_end: int) -> None:
-    """:func:`_run_lanes` for one run (:meth:`ClosedLoopRun.advance`, whatever its controller),
-    kept cheap for a controller that returns to Python at every event: the arguments are
-    built once per run and controller binding, the user step goes in by address
-    (:func:`run_closed_loop_at`), and the compiled specialisation is called directly, not
-    through numba's dispatcher (which would type every argument again).  One
-    specialisation for every run advanced alone (1-tuples, a user step by address) and one
-    for :func:`advance_together` (:func:`_run_lanes`, LANES-tuples): a block combination
-    compiles its closed loop at most twice, and a script or test that advances runs one by
-    one compiles it once.
+    """:func:`_run_lanes` for one run whose controller returns to Python at every event,
+    kept cheap: the arguments are built once per run and controller binding, the user step
+    goes in by address (:func:`run_closed_loop_at`), and the compiled specialisation is
+    called directly, not through numba's dispatcher (which would type every argument again).
+    A block combination compiles its closed loop at most twice: this specialisation
+    (1-tuples) and :func:`_run_lanes`' (LANES-tuples), which built-in controllers use alone
+    and in batches.
     """
     cached = run.__dict__.get("_alone")
     if cached is None or cached[0] is not run._arrays or cached[1] is not run.x \
@@ -469,8 +474,8 @@ def _run_alone(run, k_end: int) -> None:
         args = _lane_args([run], [k_end], fn_arg, width=1)   # 1-tuples: cheap to unbox
         key = tuple(numba.typeof(a) for a in args)
         if key not in kernel.overloads:          # first use in this process (or on disk)
-            with compile_notice("vadlab: compiling the closed loop for a run alone (first "
-                                "use of these blocks on this machine only, about 1 min)",
+            with compile_notice("vadlab: compiling the kernel for controllers called from "
+                                "Python (first use on this machine only, about 1 min)",
                                 sys.stderr):
                 kernel.compile(key)
         cres = kernel.overloads.get(key)
