@@ -34,7 +34,7 @@ def short_protocol(tmp_path):
     (["--method", "morris", "--levels", "5"], "levels: Morris num_levels must be an even"),
     (["--method", "oat", "--samples", "10"], "samples: --method oat takes no sample count"),
     (["--scenario", "rpa-sideways"], "scenarios: unknown scenario 'rpa-sideways'"),
-    (["--pid-gains", "best"], "pid-gains: must be one of tuned, paper, paper-ideal, got 'best'"),
+    (["--pid-gains", "best"], "pid-gains: must be one of tuned, paper, paper-ideal, clinical, got 'best'"),
     (["--workers", "0"], "workers: must be a positive integer"),
     (["--protocol", "/nonexistent/protocol.toml"], "protocol: file"),
     (["--scheduler", "localhost:8786"], "scheduler: expected an address like tcp://"),
