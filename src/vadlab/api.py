@@ -380,12 +380,14 @@ class Study:
             if "protocol" in given:
                 given |= {k for k in _paper.settings("study") if k.startswith("protocol.")}
             self.config = _paper.apply(self.config, "study", given)
+        self._given = frozenset(given) if paper else frozenset()
 
     def run(self, out, workers: int | None = None, scheduler: str | None = None,
             resume: bool = False, report: bool = True) -> StudyResult:
         """Run (or resume) the study into folder ``out``; ``report`` writes report.html."""
         if self.paper:
-            print("\n".join(_paper.unstated_lines("study")), file=sys.stderr, flush=True)
+            print("\n".join(_paper.unstated_lines("study", given=self._given)),
+                  file=sys.stderr, flush=True)
         result = StudyResult(run_study(self.config, out, workers=workers, scheduler=scheduler,
                                        resume=resume, objects=self.objects))
         if report:

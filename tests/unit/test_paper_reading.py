@@ -108,6 +108,12 @@ def test_study_paper_with_a_preset_prints_the_preset_as_given(capsys):
     assert "nominal patient (--preset): lvad" not in out
 
 
+def test_the_api_study_paper_with_a_preset_prints_the_preset_as_given():
+    study = vl.Study(paper=True, preset="clinical", patients=4)
+    text = "\n".join(paper.unstated_lines("study", given=study._given))
+    assert "nominal patient (--preset): as given on the command line" in text
+
+
 def test_api_study_paper():
     study = vl.Study(paper=True, patients=4)
     assert study.config.pid_gains == "paper" and study.config.patients == 4
