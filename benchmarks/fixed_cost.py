@@ -44,12 +44,12 @@ def timed_run_jobs(*a, **k):
         yield i, res
     marks["last"] = time.perf_counter()
 study_mod.run_jobs = timed_run_jobs
-warm_t0 = time.perf_counter()
-warm_kernels()
-t_warm = time.perf_counter()
 out, patients, workers = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-run = study_mod.run_study(StudyConfig(patients=patients), out, workers=workers,
-                          progress_stream=open("/dev/null", "w"))
+config = StudyConfig(patients=patients)
+warm_t0 = time.perf_counter()
+warm_kernels(params=config.nominal_patient(), preload=config.preload)   # the study's blocks
+t_warm = time.perf_counter()
+run = study_mod.run_study(config, out, workers=workers, progress_stream=open("/dev/null", "w"))
 t_collected = time.perf_counter()
 write_study_report(run)
 t_end = time.perf_counter()

@@ -48,7 +48,8 @@ from vadlab.experiments.guard import (
 )
 from vadlab.experiments.metrics import run_metrics
 from vadlab.experiments.sizing import check_run_memory
-from vadlab.model.parameters import PRESETS, ParameterSet, nominal_patient, preset_for_model
+from vadlab.model.parameters import (DEFAULT_PRESET, PRESETS, ParameterSet, nominal_patient,
+                                     preset_for_model)
 from vadlab.preload import PRELOAD_SOURCES
 from vadlab.pumps import PUMPS
 from vadlab.report.export import check_format, write_table
@@ -72,16 +73,17 @@ class Patient(ParameterSet):
     """A virtual patient: a named, unit-checked parameter set (:class:`ParameterSet`)."""
 
     @classmethod
-    def preset(cls, name: str = "lvad", pump: str | None = None) -> "Patient":
+    def preset(cls, name: str = DEFAULT_PRESET, pump: str | None = None) -> "Patient":
         """A shipped parameter set (:data:`vadlab.model.parameters.PRESETS`); ``pump``: on
         that pump with its defaults (:func:`vadlab.model.parameters.nominal_patient`)."""
         return cls._of(nominal_patient(name, pump))
 
     @classmethod
-    def nominal(cls, model: str = "lim2010") -> "Patient":
-        """The nominal patient of the circulation model ``model`` (``lvad`` for lim2010,
-        ``simaan-hf`` for simaan2009: its block's ``default_preset``)."""
-        return cls.preset(preset_for_model(model, None, "lvad"))
+    def nominal(cls, model: str | None = None) -> "Patient":
+        """The nominal patient of the circulation model ``model`` (``table-v-fit`` for
+        lim2010, ``clinical`` for lim2010-reflex, ``simaan-hf`` for simaan2009: its block's
+        ``default_preset``); None: vadlab's default patient (``clinical``)."""
+        return cls.preset(preset_for_model(model, None, DEFAULT_PRESET))
 
     @classmethod
     def from_toml(cls, path) -> "Patient":
@@ -104,9 +106,9 @@ class Patient(ParameterSet):
         rule at the controller start, noise-free sensor, the default protocol;
         ``"literal"``: the first draw, as Table III's +/-20 % reads).  ``model``: the
         cohort of that circulation model (its nominal patient and its shipped variation;
-        ``preset`` default ``lvad``, or the model's nominal patient); ``pump``: the cohort
+        ``preset`` default ``clinical``, or the model's nominal patient); ``pump``: the cohort
         on that pump (the study's ``--pump``)."""
-        preset = preset_for_model(model, preset, "lvad")
+        preset = preset_for_model(model, preset, DEFAULT_PRESET)
         if not isinstance(scenario, str):
             raise InputError(f"scenario: expected a scenario name, got {show(scenario)}")
         resolve_scenarios([scenario])
@@ -200,7 +202,7 @@ class Result(SimulationResult):
                            pr.lvedp_low_mmHg, pr.lvedp_high_mmHg)
 
 
-def simulate(patient: ParameterSet | str = "lvad", scenario: str = "baseline", controller=None,
+def simulate(patient: ParameterSet | str = DEFAULT_PRESET, scenario: str = "baseline", controller=None,
              protocol: Protocol | None = None, noise_variance: float = 0.0, seed=0, *,
              pump=None, preload="lvp-detector",
              controller_budget_s: float = DEFAULT_CALL_BUDGET_S,
@@ -212,7 +214,7 @@ def simulate(patient: ParameterSet | str = "lvad", scenario: str = "baseline", c
     Parameters
     ----------
     patient : ParameterSet or str
-        A patient or a preset name (default ``lvad``, the study's nominal LVAD patient).
+        A patient or a preset name (default ``clinical``, the study's nominal LVAD patient).
     scenario : str
         A scenario name (:func:`scenarios`).
     controller : object or str, optional

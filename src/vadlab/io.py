@@ -372,8 +372,29 @@ def parse_toml(data: bytes, path: str | os.PathLike, allowed: set[str] | None = 
     return doc
 
 
+#: Parsed TOML documents by (resolved path, size, modification time in ns): a study reads
+#: the same packaged pump, preset and scenario files hundreds of times (about a fifth of a
+#: small study's Python time went to parsing them again).  A file changed on disk has a new
+#: key, so it is read again.
+_TOML_CACHE: dict[tuple[str, int, int], dict] = {}
+_TOML_CACHE_LOCK = threading.Lock()
+
+
+def _tree_copy(value):
+    """A copy of a parsed TOML document that shares only immutable leaves (tables and
+    arrays are new), so a caller that edits its copy never edits the cache."""
+    if isinstance(value, dict):
+        return {k: _tree_copy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_tree_copy(v) for v in value]
+    return value
+
+
 def read_toml(path: str | os.PathLike, what: str, allowed: set[str] | None = None) -> dict:
     """Read a TOML file, turning every failure into a one-line :class:`InputError`.
+
+    The parsed document is kept per file (:data:`_TOML_CACHE`, keyed on the file's size and
+    modification time) and each call gets its own copy.
 
     Parameters
     ----------
@@ -384,8 +405,23 @@ def read_toml(path: str | os.PathLike, what: str, allowed: set[str] | None = Non
     allowed : set of str, optional
         Top-level keys the file may have; others are reported by name.
     """
-    data, _ = read_input(path, what)
-    return parse_toml(data, path, allowed)
+    try:
+        st = os.stat(path)
+        key = (os.path.realpath(path), st.st_size, st.st_mtime_ns)
+    except OSError:
+        key = None                       # read_input below gives the one-line error
+    doc = _TOML_CACHE.get(key) if key is not None else None
+    if doc is None:
+        data, _ = read_input(path, what)
+        doc = parse_toml(data, path, None)
+        if key is not None:
+            with _TOML_CACHE_LOCK:
+                _TOML_CACHE[key] = doc
+    if allowed is not None:
+        unknown = set(doc) - set(allowed)
+        if unknown:
+            raise InputError(f"{Path(path).name}: unknown key(s) {', '.join(sorted(unknown))}")
+    return _tree_copy(doc)
 
 
 def check_out_file(path: str | os.PathLike, suffix: str, ours, what: str) -> Path:

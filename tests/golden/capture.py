@@ -6,7 +6,10 @@ date) are written with 17 significant digits, so a rerun on changed code that pr
 same CSV gave the same bits.  ``tests/integration/test_golden.py`` reruns them and compares.
 
 The files were captured on the commit before the blocks redesign (issue 19) and are kept as
-the reference every later change must reproduce unless it says why not::
+the reference every later change must reproduce unless it says why not.  They were captured
+when ``lvad`` (now ``table-v-fit``) was the default patient; since the default became
+``clinical`` (issue 20) each command names that patient (``--preset lvad``; ``faults``:
+``--model lim2010``, whose nominal patient it is), so the captured numbers still apply::
 
     python tests/golden/capture.py            # rewrites tests/golden/*.csv
 """
@@ -25,25 +28,26 @@ HERE = Path(__file__).resolve().parent
 
 #: name -> (command-line arguments after ``vadlab``, {output file: key columns})
 RUNS = {
-    "study": (["study", "--patients", "2", "--workers", "1"],
+    "study": (["study", "--preset", "lvad", "--patients", "2", "--workers", "1"],
               {"results.parquet": None, "wilcoxon.csv": None}),
-    "compare": (["compare", "--patients", "2", "--workers", "1"],
+    "compare": (["compare", "--preset", "lvad", "--patients", "2", "--workers", "1"],
                 {"results.parquet": None, "leaderboard.csv": None}),
     # table4.csv is written to 6 significant digits (the finest detect-eval writes)
-    "detect_eval": (["detect-eval", "--patients", "2", "--noise", "0,4", "--workers", "1"],
+    "detect_eval": (["detect-eval", "--preset", "lvad", "--patients", "2", "--noise", "0,4",
+                     "--workers", "1"],
                     {"table4.csv": None}),
-    "oat": (["sensitivity", "--method", "oat", "--scenarios", "rpa-increase,rest-exercise",
-             "--parameters", "Eeslvf,Eesrvf,Rao,Vtotal", "--workers", "1"],
+    "oat": (["sensitivity", "--preset", "lvad", "--method", "oat", "--scenarios",
+             "rpa-increase,rest-exercise", "--parameters", "Eeslvf,Eesrvf,Rao,Vtotal", "--workers", "1"],
             {"runs.csv": None, "sensitivity.csv": None}),
-    "faults": (["faults", "--patients", "1", "--scenarios", "rpa-increase,postural",
-                "--kinds", "drift,dropout,stuck", "--workers", "1"],
+    "faults": (["faults", "--model", "lim2010", "--patients", "1", "--scenarios",
+                "rpa-increase,postural", "--kinds", "drift,dropout,stuck", "--workers", "1"],
                {"fault_results.parquet": None, "fault_table.csv": None}),
     # waveforms are too long to keep: their normalised text is kept as a SHA-256 digest
     "simulate_open": (["simulate", "--preset", "paper", "--scenario", "postural",
                        "--duration", "120", "--onset", "60"],
                       {"waveforms.parquet": "sha256", "beats.csv": None}),
-    "simulate_closed": (["simulate", "--scenario", "rpa-increase", "--controller", "mfac,pid",
-                         "--noise-variance", "4", "--seed", "3"],
+    "simulate_closed": (["simulate", "--preset", "lvad", "--scenario", "rpa-increase",
+                         "--controller", "mfac,pid", "--noise-variance", "4", "--seed", "3"],
                         {"waveforms.parquet": "sha256", "detections.csv": "sha256",
                          "metrics.csv": None}),
 }

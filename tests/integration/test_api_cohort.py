@@ -12,7 +12,8 @@ def test_from_cohort_is_the_studys_patient_redraws_included():
     base = ParameterSet.preset(config.preset)
     sets = patient_sets(config)
     attempts = []
-    for i in (2, 3):                   # seed 1: patient 2 enters at draw 0, patient 3 at draw 2
+    for i in (1, 2):                   # seed 1, clinical: patient 1 enters at draw 0, patient 2
+        # at draw 1
         rows, _ = simulate_patient(config, "postural", i, base, sets)
         p = vl.Patient.from_cohort("postural", i, seed=config.seed)
         for key, value in rows[0].items():
@@ -20,5 +21,5 @@ def test_from_cohort_is_the_studys_patient_redraws_included():
                 assert p[key[len("param_"):]] == value, (i, key)
         attempts.append(rows[0]["cohort_attempts"])
     assert attempts[0] == 0 and attempts[1] > 0
-    literal = vl.Patient.from_cohort("postural", 3, seed=config.seed, cohort="literal")
+    literal = vl.Patient.from_cohort("postural", 2, seed=config.seed, cohort="literal")
     assert any(literal[k[len("param_"):]] != v for k, v in rows[0].items() if k.startswith("param_"))

@@ -88,7 +88,7 @@ def test_batched_cohort_reports_a_patient_no_draw_admits():
     # a rule only some draws pass, and two attempts: admitted on draw 0, on draw 1, or never;
     # its LVEDP window holds the middle five of the nine first draws
     base = ParameterSet.preset("lvad")
-    sets = patient_sets(StudyConfig())
+    sets = patient_sets(StudyConfig(preset="lvad"))
     noise = np.zeros(int(SHORT.duration_s * 200))
     indices = list(range(9))
     first = cohort_patients(base, 1, "postural", indices, sets, SHORT, [noise] * 9,

@@ -94,8 +94,9 @@ def installed_plugin(user_module):
 def test_cli_study_with_an_import_path_and_three_controllers(user_module, tmp_path, capsys):
     out = tmp_path / "study"
     user = "usercontrollers:PythonPID"
-    code = main(["study", "--patients", "3", "--scenarios", "postural",
-                 "--controllers", f"mfac,pid,{user}", "--reference", "mfac",
+    # table-v-fit: the patient whose tuned PID (registry "pid") the user's twin copies
+    code = main(["study", "--preset", "table-v-fit", "--patients", "3", "--scenarios",
+                 "postural", "--controllers", f"mfac,pid,{user}", "--reference", "mfac",
                  "--workers", "1", "--out", str(out)])
     assert code == 0, capsys.readouterr().err
     df = pd.read_parquet(out / "results.parquet")

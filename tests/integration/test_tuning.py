@@ -79,12 +79,14 @@ def test_the_recorded_command_names_a_preset_other_than_the_studys():
     from vadlab.model.parameters import nominal_patient
     from vadlab.workflows.controller_tuning import _preset_option
 
-    own = nominal_patient("clinical").pump.name
-    assert _preset_option({"preset": "clinical", "pump": own}) == "--preset clinical "
-    assert _preset_option({"preset": "lvad", "pump": nominal_patient("lvad").pump.name}) == ""
+    own = nominal_patient("table-v-fit").pump.name
+    assert _preset_option({"preset": "table-v-fit", "pump": own}) == "--preset table-v-fit "
+    # the study's default patient (clinical) on its own pump: nothing to name
+    assert _preset_option({"preset": "clinical",
+                           "pump": nominal_patient("clinical").pump.name}) == ""
     other = "heartmate3" if own != "heartmate3" else "ventrassist"
-    assert _preset_option({"preset": "clinical", "pump": other}) == \
-        f"--preset clinical --pump {other} "
+    assert _preset_option({"preset": "table-v-fit", "pump": other}) == \
+        f"--preset table-v-fit --pump {other} "
 
 
 def test_tune_pid_takes_the_preset_it_trains_on(tmp_path, capsys):

@@ -260,3 +260,23 @@ def test_read_input_returns_the_bytes_it_hashed(tmp_path):
         vio.read_input(tmp_path / "nope.toml", "patient-parameters file")
     with pytest.raises(InputError, match="not valid TOML"):
         vio.parse_toml(b"= =", f)
+
+
+def test_read_toml_parses_a_file_once_and_hands_each_caller_its_own_copy(tmp_path):
+    import os
+
+    from vadlab.io import read_toml
+
+    f = tmp_path / "p.toml"
+    f.write_text('name = "a"\n[parameters]\nx = { value = 1.0, source = "s" }\n')
+    first = read_toml(f, "parameter file")
+    first["parameters"]["x"]["value"] = 99.0           # a caller editing its copy
+    assert read_toml(f, "parameter file")["parameters"]["x"]["value"] == 1.0
+    # a file changed on disk is read again (same size: the modification time tells)
+    f.write_text('name = "b"\n[parameters]\nx = { value = 2.0, source = "s" }\n')
+    st = f.stat()
+    os.utime(f, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
+    again = read_toml(f, "parameter file")
+    assert again["name"] == "b" and again["parameters"]["x"]["value"] == 2.0
+    with pytest.raises(InputError, match="unknown key"):
+        read_toml(f, "parameter file", allowed={"name"})

@@ -42,7 +42,7 @@ def test_docs_assumptions_table_is_the_data_files():
 def test_study_paper_sets_the_printed_values_and_keeps_the_given_options():
     config = config_from_args(_parse(["study", "--paper", "--out", "x"]))
     assert config.pid_gains == "paper" and config.mfac_values == "paper"
-    assert config.patients == 100 and config.preset == "lvad" and config.seed == 1
+    assert config.patients == 100 and config.preset == "table-v-fit" and config.seed == 1
     assert config.controllers == ("mfac", "pid") and config.cohort == "accepted"
     assert config.protocol.duration_s == 250.0
     # the paper's 2400 rpm and 1800-3000 rpm are its pump's: the preset's VentrAssist gives them
@@ -86,7 +86,7 @@ def test_the_printout_lists_every_unstated_choice_with_its_value():
     for r in rows:
         assert f"- {r.topic} (" in text
     assert "run length (--duration): 250 s" in text
-    assert "nominal patient (--preset): lvad" in text
+    assert "nominal patient (--preset): table-v-fit" in text
     assert not any(r.topic == "PID gains" for r in rows)       # printed by the paper
 
 

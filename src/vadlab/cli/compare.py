@@ -3,7 +3,7 @@
 ::
 
     vadlab compare [--controllers all|NAME,...] [--scenarios challenge|all|NAME,...]
-                   [--patients 20] [--sensors all|implant|pump-only] [--preset lvad]
+                   [--patients 20] [--sensors all|implant|pump-only] [--preset clinical]
                    [--model lim2010|simaan2009|lim2010,simaan2009]
                    [--gains rule|preset] [--seed 1] [--noise-variance 0]
                    [--workers N] [--scheduler ADDRESS] [--resume] [--chunk-patients 1]
@@ -28,7 +28,7 @@ from vadlab.experiments.execution import connect
 from vadlab.experiments.guard import DEFAULT_CALL_BUDGET_S
 from vadlab.io import check_out_name, output_lock
 from vadlab.circulation import MODELS
-from vadlab.model.parameters import ParameterSet, preset_for_model
+from vadlab.model.parameters import DEFAULT_PRESET, ParameterSet, preset_for_model
 from vadlab.report.compare import write_compare_report
 from vadlab.report.cross_model import write_cross_model_report
 from vadlab.report.export import FORMATS, export_results
@@ -36,7 +36,6 @@ from vadlab.scenarios.protocol import Protocol
 from vadlab.scenarios.scenario import resolve_scenarios, shared_scenarios
 
 #: The benchmark's nominal patient without --model or --preset.
-DEFAULT_PRESET = "lvad"
 from vadlab.workflows.compare import (
     DEFAULT_WEIGHTS,
     SENSOR_SETS,
@@ -177,7 +176,7 @@ def register(sub) -> None:
     p.add_argument("--sensors", default="all", choices=None,
                    help=f"sensor set: {', '.join(SENSOR_SETS)} (default all)")
     p.add_argument("--preset", default=None, help="parameter preset of the nominal patient "
-                   "(default lvad, the study's, or the --model's nominal patient)")
+                   "(default clinical, the study's, or the --model's nominal patient)")
     p.add_argument("--model", default=None,
                    help="circulation model(s): one name runs the benchmark on that model's "
                         "nominal patient; several, comma-separated (lim2010,simaan2009), run it "

@@ -325,7 +325,7 @@ def register(sub) -> None:
     p = sub.add_parser("detect-eval", help="evaluate the LVEDP detector on the virtual cohort (paper Table IV, Fig. 3)")
     p.add_argument("--paper", action="store_true",
                    help="the paper's reading of Table IV: 100 patients per scenario of the "
-                        "paper's patient reading (preset lvad) at noise variances 0-4 and "
+                        "paper's patient reading (preset table-v-fit) at noise variances 0-4 and "
                         "2400 rpm; prints what the paper does not specify and what was chosen "
                         "(options given beside it win)")
     p.add_argument("--patients", type=positive_int, default=100, help="patients per scenario (100)")

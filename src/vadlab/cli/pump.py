@@ -33,6 +33,7 @@ from vadlab.blocks.signals import RPM_TO_RAD_S
 from vadlab.cli.common import finite_float, positive_int
 from vadlab.errors import InputError
 from vadlab.io import check_out_name, output_lock, prepare_output_dir, write_csv
+from vadlab.model.parameters import DEFAULT_PRESET
 from vadlab.pumps import PUMPS
 from vadlab.pumps.head_surface import fit_errors
 from vadlab.pumps.motor import drive_current_power, estimated_flow, load_torque, motor_kernel_values
@@ -270,7 +271,8 @@ def run_checks(block, values, rpm: float, args, out) -> list[str]:
     table = clinical_table([operating_point(block.name, rpm, pump_parameters=changes)])
     write_csv(table, out / "operating_point.csv", float_format="%.6g")
     written.append("operating_point.csv")
-    print(f"  operating point on the lvad patient at {rpm:g} rpm (a check, not a fit):")
+    print(f"  operating point on the {DEFAULT_PRESET} patient at {rpm:g} rpm (a check, not a "
+          f"fit):")
     for _, row in table.iterrows():
         lo = "-inf" if pd.isna(row["low"]) else f"{row['low']:g}"
         hi = "inf" if pd.isna(row["high"]) else f"{row['high']:g}"

@@ -6,7 +6,7 @@
                        [--samples N] [--perturbation 0.2] [--parameters LIST]
                        [--levels 4] [--no-second-order] [--seed 1]
                        [--workers N] [--scheduler ADDRESS] [--pid-gains tuned|clinical|paper|paper-ideal]
-                       [--preset lvad] [--protocol FILE] --out DIR
+                       [--preset clinical] [--protocol FILE] --out DIR
 
 Every bad value ends with one line ``vadlab: error: <field>: ...`` and exit code 2, before
 anything is simulated or written.
@@ -29,6 +29,7 @@ from vadlab.cli.common import (
     require_model,
 )
 from vadlab.errors import InputError
+from vadlab.model.parameters import DEFAULT_PRESET
 from vadlab.experiments.execution import connect
 from vadlab.io import check_out_name, output_lock
 from vadlab.report.sensitivity_section import run_sensitivity
@@ -101,7 +102,7 @@ def options_from_args(args):
                   parameters=args.parameters, perturbation=args.perturbation,
                   samples=args.samples, num_levels=args.levels,
                   second_order=not args.no_second_order, seed=args.seed,
-                  pid_gains=args.pid_gains, preset=preset_of(args.preset, args.model, "lvad"),
+                  pid_gains=args.pid_gains, preset=preset_of(args.preset, args.model, DEFAULT_PRESET),
                   pump=args.pump, protocol=load_protocol(args.protocol))
     if getattr(args, "paper", False):     # the options given beside --paper win over it
         given = getattr(args, "given_options", set())
@@ -167,7 +168,7 @@ def register(sub) -> None:
     p.add_argument("--paper", action="store_true",
                    help="the paper's reading: OAT +/-20 %% of the 43 Table I parameters in the "
                         "six scenarios under the PID with the printed gains, on the paper's "
-                        "patient reading (preset lvad); prints what the paper does not "
+                        "patient reading (preset table-v-fit); prints what the paper does not "
                         "specify and what was chosen (options given beside it win)")
     p.add_argument("--method", default="oat", help="oat (default), morris or sobol")
     p.add_argument("--samples", default=None,
@@ -188,7 +189,7 @@ def register(sub) -> None:
     p.add_argument("--pid-gains", default="tuned",
                    help="tuned (default), clinical, paper or paper-ideal (see vadlab study --help)")
     p.add_argument("--preset", default=None,
-                   help="nominal parameter preset (default lvad, the study's)")
+                   help="nominal parameter preset (default clinical, the study's)")
     add_block_options(p)
     p.add_argument("--protocol", default=None,
                    help="TOML file of protocol fields (default: the paper's protocol)")

@@ -179,7 +179,7 @@ def add_study_options(p) -> None:
     """The options that make a study configuration (shared by study and robustness)."""
     d = StudyConfig()
     p.add_argument("--paper", action="store_true",
-                   help="the paper's reading: its patient reading (preset lvad), printed PID "
+                   help="the paper's reading: its patient reading (preset table-v-fit), printed PID "
                         "gains and MFAC values, protocol, 100 patients per scenario and "
                         "statistics; prints what the paper does not specify and what was "
                         "chosen (options given beside it win)")
@@ -195,13 +195,14 @@ def add_study_options(p) -> None:
                    help="controller every other one is compared with (Wilcoxon signed-rank "
                         "on paired SAE); default pid if in the study, else the last one")
     p.add_argument("--pid-gains", default=None,
-                   help=f"tuned (on the lvad cohort), clinical (tuned on the clinical "
-                        f"cohort), paper (the printed gains as parallel-form kp, ki, kd) or "
+                   help=f"tuned (tuned on the study's preset's cohort: clinical's or "
+                        f"table-v-fit's), clinical (tuned on the clinical cohort), paper (the "
+                        f"printed gains as parallel-form kp, ki, kd) or "
                         f"paper-ideal (the printed P, I, D in the ideal form P(1 + I/s + Ds)) "
                         f"(default {d.pid_gains})")
     p.add_argument("--mfac-values", default=None,
-                   help=f"paper, tuned (on the lvad cohort) or clinical (tuned on the "
-                        f"clinical cohort) (default {d.mfac_values})")
+                   help=f"paper, tuned (on the study's preset's cohort, as --pid-gains) or "
+                        f"clinical (tuned on the clinical cohort) (default {d.mfac_values})")
     p.add_argument("--mfac-update", default=None,
                    help=f"per-sample, per-beat or inner:N (default {d.mfac_update})")
     p.add_argument("--mfac-speed-unit", default=None,

@@ -2,7 +2,7 @@
 
 ::
 
-    vadlab validate [--preset lvad] [--model M] [--pump P] [--cohort N]
+    vadlab validate [--preset clinical] [--model M] [--pump P] [--cohort N]
                     [--scenarios all|NAME[,NAME]] [--cohort-conditions all|on_support]
                     [--seed 1] [--settle 60] [--beats 10] [--bsa 1.9] [--targets LIST]
                     [--json] [--out DIR] [--resume]
@@ -32,6 +32,7 @@ from vadlab.cli.common import (
     print_written,
 )
 from vadlab.errors import InputError
+from vadlab.model.parameters import DEFAULT_PRESET
 from vadlab.io import check_out_name, check_foreign
 from vadlab.report.validation import write_validation_figures
 from vadlab.scenarios.scenario import resolve_scenarios
@@ -46,7 +47,7 @@ from vadlab.workflows.validate import (
 
 def config_from_args(args) -> ValidateConfig:
     targets = tuple(t.strip() for t in (args.targets or "").split(",") if t.strip())
-    return ValidateConfig(preset=preset_of(args.preset, args.model, "lvad"), pump=args.pump,
+    return ValidateConfig(preset=preset_of(args.preset, args.model, DEFAULT_PRESET), pump=args.pump,
                           cohort=args.cohort, scenarios=tuple(resolve_scenarios(args.scenarios)),
                           seed=args.seed, cohort_conditions=args.cohort_conditions,
                           settle_s=args.settle, beats=args.beats, bsa_m2=args.bsa,
@@ -132,7 +133,7 @@ def register(sub) -> None:
                                    "model value, reference range with spread and source, in "
                                    "range or not, with the cause when not (docs/validation.md).")
     p.add_argument("--preset", default=None,
-                   help="nominal patient (default lvad, the study's)")
+                   help="nominal patient (default clinical, the study's)")
     add_block_options(p)
     p.add_argument("--cohort", type=non_negative_int, default=0,
                    help="also the study's accepted cohort: N patients per scenario at the "

@@ -36,7 +36,7 @@ CLASSES = {K.KIND_NAMES[cls.kernel_kind]: cls for cls in BUILT_IN_CLASSES}
 
 #: Attributes of an entry that describe it rather than configure the controller.
 META_KEYS = ("kind", "provenance", "provisional", "formerly", "benchmark", "pid_gains",
-             "mfac_values", "style", "tuning")
+             "mfac_values", "tuned_on", "style", "tuning")
 #: The study's aliases: StudyConfig field -> what an entry's value of it names.
 ALIAS_KEYS = ("pid_gains", "mfac_values")
 _STYLE_KEYS = ("color", "linestyle", "label")
@@ -73,7 +73,7 @@ def _check_entry(where, name, entry):
     for k in ("provisional", "benchmark"):
         if k in entry and not isinstance(entry[k], bool):
             raise InputError(f"{where}: [{name}].{k} must be true or false, got {entry[k]!r}")
-    for k in ("formerly", *ALIAS_KEYS):
+    for k in ("formerly", "tuned_on", *ALIAS_KEYS):
         if k in entry and (not isinstance(entry[k], str) or not entry[k]):
             raise InputError(f"{where}: [{name}].{k} must be a name, got {entry[k]!r}")
     style = entry.get("style")

@@ -47,6 +47,20 @@ def aliases(attribute: str) -> dict[str, str]:
     return {e[attribute]: n for n in BUILT_IN if attribute in (e := presets.entry(n))}
 
 
+def tuned_alias(attribute: str, value: str, preset: str) -> str:
+    """The controller that alias ``value`` of ``attribute`` runs for a study of ``preset``:
+    for ``"tuned"``, the entry of that attribute tuned on ``preset`` (its ``tuned_on``) if
+    the table has one, else the entry whose alias is ``"tuned"``; any other value names its
+    entry (:func:`aliases`)."""
+    table = aliases(attribute)
+    if value == "tuned":
+        for n in BUILT_IN:
+            e = presets.entry(n)
+            if attribute in e and e.get("tuned_on") == preset:
+                return n
+    return table[value]
+
+
 def styles() -> dict[str, dict]:
     """Controller name -> its line style in the figures (``color``, ``linestyle``,
     ``label``), for the entries that have one, in the table's order."""
@@ -208,4 +222,5 @@ def preset_entry(name: str) -> dict | None:
 
 __all__ = ["BENCHMARK_CONTROLLERS", "BUILT_IN", "ENTRY_POINT_GROUP", "MFAC_CONTROLLERS",
            "UPDATE_RATES", "aliases", "available", "check_name", "controller_object", "create",
-           "is_import_path", "plugin_names", "preset_entry", "settings_of", "styles"]
+           "is_import_path", "plugin_names", "preset_entry", "settings_of", "styles",
+           "tuned_alias"]

@@ -4,7 +4,7 @@ A simulation is a patient on a pump (:class:`~vadlab.model.parameters.ParameterS
 circulation model's parameters and the pump's), a scenario, a preload source (what gives
 the controller its LVEDP), a controller and a protocol::
 
-    sim = Simulation("lvad", "rest-exercise", controller=MFAC(), noise_variance=1.0, seed=3)
+    sim = Simulation("clinical", "rest-exercise", controller=MFAC(), noise_variance=1.0, seed=3)
     res = sim.run()                       # SimulationResult: named signals, beats, detections
 
     trunk = sim.start()                   # the run up to the controller start ...
@@ -41,7 +41,7 @@ from vadlab.engine.spec import (
     scenario_inputs,
 )
 from vadlab.errors import InputError
-from vadlab.model.parameters import ParameterSet
+from vadlab.model.parameters import DEFAULT_PRESET, ParameterSet
 from vadlab.preload import PRELOAD_SOURCES
 from vadlab.scenarios.protocol import Protocol
 from vadlab.scenarios.scenario import Scenario
@@ -66,8 +66,8 @@ class Simulation:
     Parameters
     ----------
     patient : ParameterSet or str
-        A patient (and its pump) or a preset name (default ``lvad``, the study's nominal
-        LVAD patient).
+        A patient (and its pump) or a preset name (default ``clinical``, the study's nominal
+        LVAD patient: :data:`vadlab.model.parameters.DEFAULT_PRESET`).
     scenario : str or Scenario
         The time-varying inputs (default ``baseline``: no change).
     controller : object or str, optional
@@ -106,7 +106,7 @@ class Simulation:
         Initial state.
     """
 
-    def __init__(self, patient="lvad", scenario="baseline", controller=None, *, pump=None,
+    def __init__(self, patient=DEFAULT_PRESET, scenario="baseline", controller=None, *, pump=None,
                  pump_parameters=None, preload=DEFAULT_PRELOAD, protocol: Protocol | None = None,
                  noise_variance: float = 0.0, seed=0, noise=None, sensor=None,
                  supervisor=None, detector=None, solver: SolverSettings | None = None,

@@ -52,7 +52,7 @@ from vadlab.engine.simulation import Simulation
 from vadlab.errors import InputError, show
 from vadlab.experiments.hemodynamics import catheter_indices
 from vadlab.io import read_toml
-from vadlab.model.parameters import ParameterSet
+from vadlab.model.parameters import DEFAULT_PRESET, ParameterSet
 from vadlab.scenarios.scenario import Scenario
 
 #: Rules that turn a reference's numbers into its range (see the data file's header).
@@ -658,7 +658,7 @@ def evaluate(measurements: dict, references: dict | None = None, roles=None
     return out
 
 
-def run_checks(patient="lvad", settings: ClinicalSettings = ClinicalSettings(), *,
+def run_checks(patient=DEFAULT_PRESET, settings: ClinicalSettings = ClinicalSettings(), *,
                pump=None, references: dict | None = None, roles=None, conditions=None
                ) -> tuple[list[ClinicalCheck], dict]:
     """Measure one patient and judge it against every reference:

@@ -416,10 +416,12 @@ def short_protocol(protocol: Protocol, duration_s: float) -> Protocol:
     return replace(protocol, **changes)
 
 
-def _warmup_trial() -> Trial:
-    protocol = Protocol(duration_s=1.5, controller_start_s=0.5, scenario_onset_s=1.0)
-    return Trial(ParameterSet.preset("paper"), "baseline", protocol, np.zeros(300),
-                 ["mfac", "pid"])
+_WARMUP_PROTOCOL = Protocol(duration_s=1.5, controller_start_s=0.5, scenario_onset_s=1.0)
+
+
+def _warmup_trial(params: ParameterSet, preload: str | None) -> Trial:
+    return Trial(params, "baseline", _WARMUP_PROTOCOL, np.zeros(300), ["mfac", "pid"],
+                 preload=preload)
 
 
 #: Cold compilation of the kernels :func:`warm_kernels` loads, on this project's 2-core
@@ -427,16 +429,24 @@ def _warmup_trial() -> Trial:
 COMPILE_ESTIMATE = "1-3 min"
 
 
-def warm_kernels(stream=sys.stderr) -> bool:
-    """Load the simulation kernels in this process (compiling them on the first run on this
-    machine, with one line on ``stream``); returns True if it compiled.
+def warm_kernels(stream=sys.stderr, params: ParameterSet | None = None,
+                 preload: str | None = None) -> bool:
+    """Load the simulation kernels of ``params``' blocks (its circulation model and pump;
+    default the ``paper`` preset's) with ``preload`` (default the LV-pressure detector) in
+    this process, compiling them on the first run on this machine with one line on
+    ``stream``; returns True if it compiled.
 
-    Called in the parent before worker processes are forked, so that the workers inherit the
-    loaded machine code instead of loading (or, on a cold cache, compiling) it each.
+    Both kernels of the combination: the batches' (two controllers in lanes) and a run
+    alone's (:meth:`ClosedLoopRun.advance`).  Called in the parent before worker processes
+    are forked, so that the workers inherit the loaded machine code instead of loading it
+    each, or, on a cold cache, each compiling the same kernel at the same time.
     """
+    params = ParameterSet.preset("paper") if params is None else params
     line = f"vadlab: compiling simulation kernels (first run only, about {COMPILE_ESTIMATE})"
     with compile_notice(line, stream) as notice:
-        run_trials([_warmup_trial()])
+        run_trials([_warmup_trial(params, preload)])
+        Simulation(params, "baseline", protocol=_WARMUP_PROTOCOL, noise=np.zeros(300),
+                   preload=preload or DEFAULT_PRELOAD).new_run(None).advance()
     return notice.printed
 
 

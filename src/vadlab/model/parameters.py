@@ -58,9 +58,14 @@ PRESETS = ("clinical", "table-v-fit", "paper", "healthy", "hf", "lvad", "simaan2
            "simaan-hf")
 #: Old names still loaded: the same values under the old name (docs/model.md).
 PRESET_ALIASES = {"lvad": "table-v-fit"}
-#: The nominal LVAD patient (issue 20); the workflows' defaults still name ``lvad`` until
-#: the lead switches them.
+#: The nominal LVAD patient of every workflow, the API and the command line (issue 20):
+#: calibrated to published catheter values, with baroreflex, ventricular interdependence and
+#: pressure-based suction (model ``lim2010-reflex``).  ``table-v-fit`` (formerly ``lvad``)
+#: is the patient fitted to the paper's Table V, one option away (``--preset table-v-fit``,
+#: or ``--paper``).
 DEFAULT_PRESET = "clinical"
+#: The circulation model of a parameter set built from bare values with no model named
+#: (``ParameterSet(values)``): Lim et al.'s, whose names Table I prints.
 DEFAULT_MODEL = "lim2010"
 DEFAULT_PUMP = "ventrassist"
 

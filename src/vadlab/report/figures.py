@@ -44,13 +44,16 @@ __all__ = [
 DPI = 110
 
 #: Scenario names with their condition and units (TABLE II; directions as TABLE II):
-#: (name, change).  Resistances in dyn·s·cm⁻⁵ as the paper gives them.
+#: (name, change).  Resistances in dyn·s·cm⁻⁵ as the paper gives them.  The scenarios set
+#: absolute values, so only the value they go *to* is the same for every patient: the paper's
+#: patient starts from Rpa 100, Rsa 1300, HR 60, the clinical one from Rpa 369, Rsa 1264,
+#: HR 79 (the report says which, :func:`vadlab.report.html.baseline_text`).
 SCENARIO_TEXT = {
-    "rpa-increase": ("Rpa increase", "100→500 dyn·s·cm⁻⁵"),
-    "rpa-decrease": ("Rpa decrease", "100→40 dyn·s·cm⁻⁵"),
-    "rsa-increase": ("Rsa increase", "1300→2600 dyn·s·cm⁻⁵"),
-    "rsa-decrease": ("Rsa decrease", "1300→600 dyn·s·cm⁻⁵"),
-    "rest-exercise": ("Rest to exercise", "HR 60→80 bpm, Rpa↓, Rsa↓, +500 mL"),
+    "rpa-increase": ("Rpa increase", "to 500 dyn·s·cm⁻⁵"),
+    "rpa-decrease": ("Rpa decrease", "to 40 dyn·s·cm⁻⁵"),
+    "rsa-increase": ("Rsa increase", "to 2600 dyn·s·cm⁻⁵"),
+    "rsa-decrease": ("Rsa decrease", "to 600 dyn·s·cm⁻⁵"),
+    "rest-exercise": ("Rest to exercise", "HR to 80 bpm, Rpa↓, Rsa↓, +500 mL"),
     "postural": ("Postural change", "−300 mL to a reservoir"),
 }
 
@@ -59,7 +62,7 @@ SCENARIO_LABELS = {k: f"{name}\n{change}" for k, (name, change) in SCENARIO_TEXT
 
 
 def scenario_label(scenario: str, one_line: bool = False) -> str:
-    """A scenario's name with its change and units (``"Rpa increase, 100→500 dyn·s·cm⁻⁵"``);
+    """A scenario's name with its change and units (``"Rpa increase, to 500 dyn·s·cm⁻⁵"``);
     other scenarios keep their own name."""
     if scenario not in SCENARIO_TEXT:
         return str(scenario)
@@ -117,7 +120,7 @@ def _controllers_in(names, preferred: Sequence[str] = tuple(_STYLES)) -> list[st
 
 def _label(scenario: str) -> str:
     # the resistance units on a line of their own: two neighbouring boxes' labels collide
-    # at Fig. 5's width otherwise ("1300→2600 dyn·s·cm⁻⁵1300→600 ...")
+    # at Fig. 5's width otherwise ("to 2600 dyn·s·cm⁻⁵to 600 ...")
     # (and rest to exercise's four changes on two lines)
     return (scenario_label(scenario).replace(" dyn·s·cm⁻⁵", "\ndyn·s·cm⁻⁵")
             .replace("bpm, ", "bpm,\n"))

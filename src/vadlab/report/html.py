@@ -609,10 +609,34 @@ def _patient_pump(config) -> str:
     if not isinstance(preset, str):
         return ""
     try:
-        pump = nominal_patient(preset, config.get("pump")).pump
+        patient = nominal_patient(preset, config.get("pump"))
     except InputError:
         return f"preset {preset}"
-    return f"preset {preset}, on {pump.describe_range()}"
+    return f"preset {preset}, on {patient.pump.describe_range()}; {baseline_text(patient)}"
+
+
+#: The baseline inputs of the paper's patient (Table I), from which Table II's changes start.
+_PAPER_BASELINE = {"Rpa": 100.0, "Rsa": 1300.0, "heart_rate": 60.0}
+
+
+def baseline_text(patient) -> str:
+    """Where the scenarios' absolute targets start from on ``patient``: ``"the scenarios
+    start from Rpa 369, Rsa 1264 dyn·s·cm⁻⁵, HR 79 bpm (the paper's patient: 100, 1300,
+    60)"``; the inputs its circulation model does not have are left out."""
+    base = patient.model.baseline_inputs(patient)
+    parts = [f"{k} {base[k]:.0f}" for k in ("Rpa", "Rsa") if k in base]
+    text = ", ".join(parts) + (" dyn·s·cm⁻⁵" if parts else "")
+    if "heart_rate" in base:
+        reflex = dict(patient).get("baroreflex", 0.0) > 0.5
+        text += ((", " if text else "") + f"HR {base['heart_rate']:.0f} bpm" if not reflex
+                 else (" and " if text else "")
+                 + f"a heart-rate input of {base['heart_rate']:.0f} bpm, which the "
+                   f"baroreflex acts on")
+    if not text:
+        return ""
+    same = all(k in base and round(base[k]) == round(v) for k, v in _PAPER_BASELINE.items())
+    return (f"the scenarios start from {text}"
+            + ("" if same else "; the paper's patient from Rpa 100, Rsa 1300, HR 60"))
 
 
 def _find_seeds(config, path: str = "") -> list[tuple[str, object]]:

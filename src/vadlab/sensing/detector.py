@@ -41,6 +41,7 @@ top-N arrays), so memory does not grow with the number of samples pushed.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 from importlib import resources
@@ -379,6 +380,7 @@ _DATA_DIR = "data"
 _DATA_FILE = "detector.toml"
 
 
+@functools.lru_cache(maxsize=1)
 def default_detector_settings() -> DetectorSettings:
     """Detector settings with the packaged default ``alpha`` and ``beta``.
 

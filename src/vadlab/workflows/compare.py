@@ -42,7 +42,9 @@ from vadlab.blocks.signals import Ch
 from vadlab.cohort.patients import PatientParameterSets, make_patient
 from vadlab.control.controllers import ConstantSpeed
 from vadlab.control.protocol import MEASURED, PRESSURE_SENSOR, Obs, required_signals
-from vadlab.control.registry import BENCHMARK_CONTROLLERS, check_name, create
+from vadlab.control.presets import ALIAS_KEYS
+from vadlab.control.registry import (BENCHMARK_CONTROLLERS, aliases, check_name, create,
+                                     settings_of, tuned_alias)
 from vadlab.engine.simulation import SolverSettings
 from vadlab.errors import InputError, SimulationError, show
 from vadlab.experiments.execution import check_workers, run_jobs
@@ -58,7 +60,8 @@ from vadlab.experiments.progress import Progress
 from vadlab.experiments.sizing import check_run_memory
 from vadlab.experiments.trial import Trial, finish, run_trials, start
 from vadlab.io import read_toml, write_csv
-from vadlab.model.parameters import DEFAULT_MODEL, ParameterSet, nominal_patient
+from vadlab.model.parameters import (DEFAULT_MODEL, DEFAULT_PRESET, PRESET_ALIASES, ParameterSet,
+                                     nominal_patient)
 from vadlab.scenarios.protocol import Protocol
 from vadlab.scenarios.scenario import Scenario, resolve_scenarios
 from vadlab.workflows.study.store import ResultStore, check_unique_runs, chunk_key
@@ -112,7 +115,9 @@ class CompareConfig:
     noise_variance : float
         Sensor noise variance (mmHg^2).
     gains : str
-        ``rule`` (identified on the nominal patient) or ``preset`` (controllers.toml).
+        ``rule`` (the field's controllers' gains identified on the nominal patient, and the
+        tuned PID and MFAC, ``pid`` and ``mfac-tuned``, with the tuning of the preset where
+        it has one of its own: ``clinical``'s) or ``preset`` (controllers.toml as shipped).
     controller_settings : dict
         Registry name -> settings overriding the preset (filled from ``gains``).
     sensitivities : dict
@@ -128,7 +133,7 @@ class CompareConfig:
     scenarios: tuple = ()
     controllers: tuple = BENCHMARK_CONTROLLERS
     sensors: str = "all"
-    preset: str = "lvad"
+    preset: str = DEFAULT_PRESET
     pump: str | None = None
     seed: int = 1
     noise_variance: float = 0.0
@@ -279,8 +284,23 @@ def rule_settings(config: CompareConfig, settings: SolverSettings = SolverSettin
     sens = identify_sensitivities(nominal_patient(config.preset, config.pump), config.protocol,
                                   settings=settings)
     rules = gains_by_rule(sens)
-    return {k: v for k, v in rules.items() if k in config.controllers}, \
-        {k: _round(v) for k, v in sens.items()}
+    out = {k: v for k, v in rules.items() if k in config.controllers}
+    return {**out, **tuned_settings(config)}, {k: _round(v) for k, v in sens.items()}
+
+
+def tuned_settings(config: CompareConfig) -> dict:
+    """The tuned controllers of the benchmark (the table's ``tuned`` aliases: ``pid``,
+    ``mfac-tuned``) with the settings tuned on ``config.preset`` where the table has such a
+    tuning (``pid-clinical``, ``mfac-clinical``): the study's ``--pid-gains tuned``, so that
+    a benchmark on a patient runs the PID tuned on it, under the benchmark's name."""
+    preset = PRESET_ALIASES.get(config.preset, config.preset)
+    out = {}
+    for attribute in ALIAS_KEYS:
+        shipped = aliases(attribute).get("tuned")
+        own = tuned_alias(attribute, "tuned", preset)
+        if shipped in config.controllers and own != shipped:
+            out[shipped] = settings_of(own)
+    return out
 
 
 # ----------------------------------------------------------------------------- store
@@ -846,7 +866,7 @@ def mansouri_comparison(preset: str = "hf", gains: str = "rule",
 
 
 def make_config(patients: int = 20, scenarios="challenge", controllers="all",
-                sensors: str = "all", preset: str = "lvad", seed: int = 1,
+                sensors: str = "all", preset: str = DEFAULT_PRESET, seed: int = 1,
                 noise_variance: float = 0.0, gains: str = "rule",
                 protocol: Protocol | None = None, chunk_patients: int = 1,
                 controller_budget_s: float = DEFAULT_CALL_BUDGET_S,

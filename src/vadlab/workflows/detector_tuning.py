@@ -170,9 +170,11 @@ def objective(metrics: dict, targets: dict = TARGETS) -> float:
     tv = f"{targets['noise_variance']:g}"
     lat = metrics[f"latency_ms_{tv}"]
     acc = metrics[f"accuracy_mmHg_{tv}"]
-    if not (math.isfinite(lat) and math.isfinite(acc)):
-        return math.inf
     levels = [k[len("accuracy_mmHg_"):] for k in metrics if k.startswith("accuracy_mmHg_")]
+    used = [lat, acc] + [metrics[f"{m}_{v}"] for v in levels
+                         for m in ("accuracy_mmHg", "detection_rate", "false_rate")]
+    if not all(math.isfinite(x) for x in used):
+        return math.inf      # a level without a defined figure (no detection): unusable
     j = ((lat - targets["latency_ms"]) / targets["latency_scale_ms"]) ** 2
     j += (max(0.0, acc - targets["accuracy_mmHg"]) / targets["accuracy_scale_mmHg"]) ** 2
     j += float(np.mean([metrics[f"accuracy_mmHg_{v}"] for v in levels])) / targets["accuracy_weight_mmHg"]

@@ -32,7 +32,7 @@ from vadlab.blocks.signals import ML_S_TO_L_MIN, Beat, Ch
 from vadlab.cohort.patients import PatientParameterSets, make_patient
 from vadlab.engine.simulation import Simulation
 from vadlab.errors import InputError, SimulationError
-from vadlab.model.parameters import ParameterSet
+from vadlab.model.parameters import DEFAULT_PRESET, ParameterSet
 from vadlab.pumps import PUMPS
 from vadlab.scenarios.scenario import PAPER_SCENARIOS
 
@@ -70,7 +70,7 @@ def _run(params, scenario: str, duration_s: float, onset_s: float, start_s: floa
                       controller_start_s=start_s).run()
 
 
-def operating_point(pump: str, rpm: float | None = None, preset: str = "lvad",
+def operating_point(pump: str, rpm: float | None = None, preset: str = DEFAULT_PRESET,
                     settle_s: float = 60.0, window_s: float = 30.0,
                     pump_parameters: dict | None = None) -> dict:
     """The pump's operating point on ``preset`` at constant speed ``rpm`` (default: its
@@ -136,7 +136,7 @@ class CohortSettings:
 
 
 def flow_estimate_cohort(pump: str = "heartmate3", settings: CohortSettings = CohortSettings(),
-                         preset: str = "lvad", pump_parameters: dict | None = None):
+                         preset: str = DEFAULT_PRESET, pump_parameters: dict | None = None):
     """The device's flow estimate against the true flow on a small cohort.
 
     Returns

@@ -47,7 +47,7 @@ from vadlab.experiments import clinical
 from vadlab.experiments.cohort import cohort_patients
 from vadlab.experiments.hemodynamics import catheter_indices
 from vadlab.io import read_toml, write_csv, write_parquet, write_text
-from vadlab.model.parameters import ParameterSet, nominal_patient
+from vadlab.model.parameters import DEFAULT_PRESET, ParameterSet, nominal_patient
 from vadlab.scenarios.scenario import PAPER_SCENARIOS
 from vadlab.workflows.study.config import StudyConfig
 from vadlab.workflows.study.runner import patient_noise, read_study_inputs
@@ -86,7 +86,7 @@ class ValidateConfig:
         checks); empty: the roles of the reference file.
     """
 
-    preset: str = "lvad"
+    preset: str = DEFAULT_PRESET
     pump: str | None = None
     cohort: int = 0
     scenarios: tuple = PAPER_SCENARIOS

@@ -332,9 +332,9 @@ def test_fig5_is_on_a_log_axis_with_units():
     assert all(ax.get_yscale() == "log" for ax in fig.axes)
     assert "mmHg" in fig.axes[0].get_ylabel()
     texts = [t.get_text() for ax in fig.axes for t in ax.texts]
-    assert "Rpa increase\n100→500\ndyn·s·cm⁻⁵" in texts
+    assert "Rpa increase\nto 500\ndyn·s·cm⁻⁵" in texts
     # rest to exercise changes four things, not only the heart rate
-    assert "Rest to exercise\nHR 60→80 bpm,\nRpa↓, Rsa↓, +500 mL" in texts
+    assert "Rest to exercise\nHR to 80 bpm,\nRpa↓, Rsa↓, +500 mL" in texts
     # one SAE axis for every panel
     limits = {ax.get_ylim() for ax in fig.axes}
     assert len(limits) == 1 and len(fig.axes) == 3
@@ -383,3 +383,15 @@ def test_fig4_draws_the_shared_stretch_once_in_grey():
     assert shared[0].get_xdata().max() == pytest.approx(5.0)        # up to the split
     mfac = next(ln for ln in ax_s.lines if ln.get_label() == "MFAC")
     assert mfac.get_xdata().min() == pytest.approx(5.0)             # not over the shared part
+
+
+def test_the_report_says_where_the_scenarios_absolute_targets_start():
+    from vadlab.model.parameters import ParameterSet
+    from vadlab.report.html import baseline_text
+
+    clinical = baseline_text(ParameterSet.preset("clinical"))
+    # Table II's targets are absolute: on the clinical patient Rpa 500 is x1.36, not x5
+    assert "Rpa 369" in clinical and "baroreflex" in clinical
+    assert "the paper's patient from Rpa 100, Rsa 1300, HR 60" in clinical
+    paper = baseline_text(ParameterSet.preset("table-v-fit"))
+    assert paper == "the scenarios start from Rpa 100, Rsa 1300 dyn·s·cm⁻⁵, HR 60 bpm"

@@ -176,10 +176,10 @@ def test_noise_is_the_registry_stream_detector_evaluation():
 
 def test_nominal_preset_is_an_argument():
     default = patient_recording(5, "postural", 0, SHORT)
-    lvad = patient_recording(5, "postural", 0, SHORT, preset="lvad")
+    clinical = patient_recording(5, "postural", 0, SHORT, preset="clinical")
     paper = patient_recording(5, "postural", 0, SHORT, preset="paper")
     healthy = patient_recording(5, "postural", 0, SHORT, preset="healthy")
-    np.testing.assert_array_equal(default.lvp, lvad.lvp)          # the study's default preset
+    np.testing.assert_array_equal(default.lvp, clinical.lvp)      # the study's default preset
     assert not np.allclose(paper.lvp, healthy.lvp)
     t_paper = evaluate_detector(1, ["postural"], [0], seed=5, protocol=SHORT)
     t_healthy = evaluate_detector(1, ["postural"], [0], seed=5, protocol=SHORT, preset="healthy")
@@ -262,6 +262,7 @@ def test_objective():
     assert objective(_metrics(rate=0.97)) > base + 500
     assert objective(_metrics(false=0.02)) > base + 500
     assert objective(_metrics(lat=math.nan)) == math.inf
+    assert objective(_metrics(acc0=math.nan)) == math.inf        # a level with no figure
 
 
 def test_filter_order():

@@ -9,7 +9,7 @@ from vadlab.control.registry import preset_entry
 from vadlab.errors import InputError, show
 from vadlab.experiments.execution import check_workers
 from vadlab.experiments.sizing import BATCH_RUNS, check_run_memory
-from vadlab.model.parameters import TABLE1_NAMES
+from vadlab.model.parameters import DEFAULT_PRESET, TABLE1_NAMES
 from vadlab.scenarios.protocol import Protocol
 from vadlab.scenarios.scenario import PAPER_SCENARIOS, resolve_scenarios
 from vadlab.workflows.sensitivity.coefficients import (
@@ -168,7 +168,7 @@ class SensitivityOptions:
     second_order: bool = True
     seed: int = 1
     pid_gains: str = "tuned"
-    preset: str = "lvad"
+    preset: str = DEFAULT_PRESET
     protocol: Protocol = field(default_factory=Protocol)
     pump: str | None = None
 

@@ -10,12 +10,14 @@ import tomli_w
 
 from vadlab._version import __version__
 from vadlab.control.kernels import ESTIMATORS, SPEED_UNITS
-from vadlab.control.registry import BUILT_IN, MFAC_CONTROLLERS, aliases, check_name
+from vadlab.control.registry import (BUILT_IN, MFAC_CONTROLLERS, aliases, check_name,
+                                     tuned_alias)
 from vadlab.errors import InputError, show
 from vadlab.experiments.cohort import COHORT_RULES
 from vadlab.experiments.guard import DEFAULT_CALL_BUDGET_S, check_budget
 from vadlab.io import read_toml, write_text
-from vadlab.model.parameters import ParameterSet, nominal_patient
+from vadlab.model.parameters import (DEFAULT_PRESET, PRESET_ALIASES, ParameterSet,
+                                     nominal_patient)
 from vadlab.preload import PRELOAD_SOURCES
 from vadlab.pumps import PUMPS
 from vadlab.scenarios.protocol import Protocol
@@ -79,12 +81,16 @@ class StudyConfig:
     controllers : tuple of str
         Controllers compared on every patient (paper: mfac, pid).
     pid_gains : str
-        ``tuned`` (gains found by ``vadlab tune-pid`` on this model, the default),
-        ``paper`` (kp 133.09, ki 17.17, kd 10.21 as printed, read as the parallel form) or
-        ``paper-ideal`` (the printed P, I, D read as Simulink's ideal form P(1 + I/s + Ds)).
+        ``tuned`` (the default: the gains ``vadlab tune-pid`` found on the study's preset,
+        ``clinical`` or ``table-v-fit``; a preset with no tuning of its own runs
+        ``table-v-fit``'s), ``clinical`` or ``table-v-fit``'s by name (``clinical``,
+        ``tuned`` with ``--preset table-v-fit``), ``paper`` (kp 133.09, ki 17.17, kd 10.21
+        as printed, read as the parallel form) or ``paper-ideal`` (the printed P, I, D read
+        as Simulink's ideal form P(1 + I/s + Ds)).
     mfac_values : str
-        ``paper`` (the paper's "empirically chosen" values, the default) or ``tuned``
-        (found by ``vadlab tune-mfac`` with the same procedure as the PID's).
+        ``paper`` (the paper's "empirically chosen" values, the default), ``tuned`` (found
+        by ``vadlab tune-mfac`` on the study's preset with the same procedure as the PID's,
+        chosen like ``pid_gains``) or ``clinical``.
     noise_variance : float
         Sensor noise variance (mmHg^2).  0 by default: the paper's SAE values (e.g. 2946
         mmHg over the 30 000 samples of a 250 s run, MFAC, postural) imply a mean error of
@@ -152,7 +158,7 @@ class StudyConfig:
     mfac_values: str = "paper"
     noise_variance: float = 0.0
     seed: int = 1
-    preset: str = "lvad"
+    preset: str = DEFAULT_PRESET
     pump: str | None = None
     preload: str | None = None
     patient_parameters: str = "paper"
@@ -245,11 +251,13 @@ class StudyConfig:
         return nominal_patient(self.preset, self.pump)
 
     def controller_preset(self, controller: str) -> str:
-        """Controller name to run for ``controller`` (``pid`` follows ``pid_gains``)."""
+        """Controller name to run for ``controller`` (``pid`` follows ``pid_gains``,
+        ``mfac`` ``mfac_values``; ``tuned`` picks the entry tuned on :attr:`preset`)."""
+        preset = PRESET_ALIASES.get(self.preset, self.preset)
         if controller == "pid":
-            return PID_GAIN_SETS[self.pid_gains]
+            return tuned_alias("pid_gains", self.pid_gains, preset)
         if controller == "mfac":
-            return MFAC_VALUE_SETS[self.mfac_values]
+            return tuned_alias("mfac_values", self.mfac_values, preset)
         return controller
 
     @property

@@ -134,6 +134,7 @@ def check_study(config: StudyConfig, objects: dict | None = None,
     objects = objects or {}
     for label in config.controllers:
         if label not in objects:
+            check_name(label)                 # a plug-in named like the label, too
             check_name(config.controller_preset(label))
     for label, ctrl in study_controllers(config, objects, guarded=False).items():
         check_controller(ctrl, label)
@@ -288,7 +289,8 @@ def _run(config, store, workers, scheduler, stream, objects, inputs) -> StudyRun
         with Progress(n_runs, "runs", stream=stream) as progress:
             if not scheduler:      # load (or, on a cold cache, compile) them here, timed
                 k0 = time.perf_counter()
-                compiled = warm_kernels(stream)
+                compiled = warm_kernels(stream, config.nominal_patient(),
+                                        config.preload)
                 kernels = {"compile_s": round(time.perf_counter() - k0, 2),
                            "kernels": "compiled" if compiled else "cached"}
             for i, res in _iter_jobs(todo, workers, scheduler, progress, runs_per_key):
