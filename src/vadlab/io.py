@@ -365,11 +365,16 @@ def parse_toml(data: bytes, path: str | os.PathLike, allowed: set[str] | None = 
         doc = tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: not valid TOML ({exc})") from None
+    _check_keys(doc, path, allowed)
+    return doc
+
+
+def _check_keys(doc: dict, path: str | os.PathLike, allowed: set[str] | None) -> None:
+    """One line naming the top-level keys of ``doc`` that ``allowed`` does not list."""
     if allowed is not None:
         unknown = set(doc) - set(allowed)
         if unknown:
-            raise InputError(f"{path.name}: unknown key(s) {', '.join(sorted(unknown))}")
-    return doc
+            raise InputError(f"{Path(path).name}: unknown key(s) {', '.join(sorted(unknown))}")
 
 
 #: Parsed TOML documents by (resolved path, size, modification time in ns): a study reads
@@ -417,10 +422,7 @@ def read_toml(path: str | os.PathLike, what: str, allowed: set[str] | None = Non
         if key is not None:
             with _TOML_CACHE_LOCK:
                 _TOML_CACHE[key] = doc
-    if allowed is not None:
-        unknown = set(doc) - set(allowed)
-        if unknown:
-            raise InputError(f"{Path(path).name}: unknown key(s) {', '.join(sorted(unknown))}")
+    _check_keys(doc, path, allowed)
     return _tree_copy(doc)
 
 

@@ -58,6 +58,12 @@ PRESETS = ("clinical", "table-v-fit", "paper", "healthy", "hf", "lvad", "simaan2
            "simaan-hf")
 #: Old names still loaded: the same values under the old name (docs/model.md).
 PRESET_ALIASES = {"lvad": "table-v-fit"}
+
+
+def canonical_preset(name: str) -> str:
+    """Today's name of preset ``name`` (``lvad`` -> ``table-v-fit``; others unchanged)."""
+    return PRESET_ALIASES.get(name, name)
+
 #: The nominal LVAD patient of every workflow, the API and the command line (issue 20):
 #: calibrated to published catheter values, with baroreflex, ventricular interdependence and
 #: pressure-based suction (model ``lim2010-reflex``).  ``table-v-fit`` (formerly ``lvad``)
@@ -204,7 +210,7 @@ class ParameterSet(Mapping[str, float]):
         if name in PRESET_ALIASES:
             # the old name loads the same values under the name it was asked by, so saved
             # configurations and scripts keep meaning the same patient (docs/model.md)
-            return cls.from_toml(_data_dir() / f"{PRESET_ALIASES[name]}.toml").replace(name=name)
+            return cls.from_toml(_data_dir() / f"{canonical_preset(name)}.toml").replace(name=name)
         return cls.from_toml(_data_dir() / f"{name}.toml")
 
     @classmethod
@@ -376,4 +382,4 @@ def preset_for_model(model: str | None, preset: str | None, default: str) -> str
 
 __all__ = ["nominal_patient", "DEFAULT_MODEL", "DEFAULT_PRESET", "DEFAULT_PUMP",
            "DYN_S_CM5_PER_MMHG_S_ML", "PARAMETER_SPECS", "PRESET_ALIASES", "PRESETS", "ParameterSet",
-           "ParameterSpec", "TABLE1_NAMES", "default_specs", "preset_for_model"]
+           "ParameterSpec", "TABLE1_NAMES", "canonical_preset", "default_specs", "preset_for_model"]

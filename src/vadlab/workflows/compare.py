@@ -60,8 +60,8 @@ from vadlab.experiments.progress import Progress
 from vadlab.experiments.sizing import check_run_memory
 from vadlab.experiments.trial import Trial, finish, run_trials, start
 from vadlab.io import read_toml, write_csv
-from vadlab.model.parameters import (DEFAULT_MODEL, DEFAULT_PRESET, PRESET_ALIASES, ParameterSet,
-                                     nominal_patient)
+from vadlab.model.parameters import (DEFAULT_MODEL, DEFAULT_PRESET, ParameterSet,
+                                     canonical_preset, nominal_patient)
 from vadlab.scenarios.protocol import Protocol
 from vadlab.scenarios.scenario import Scenario, resolve_scenarios
 from vadlab.workflows.study.store import ResultStore, check_unique_runs, chunk_key
@@ -293,7 +293,7 @@ def tuned_settings(config: CompareConfig) -> dict:
     ``mfac-tuned``) with the settings tuned on ``config.preset`` where the table has such a
     tuning (``pid-clinical``, ``mfac-clinical``): the study's ``--pid-gains tuned``, so that
     a benchmark on a patient runs the PID tuned on it, under the benchmark's name."""
-    preset = PRESET_ALIASES.get(config.preset, config.preset)
+    preset = canonical_preset(config.preset)
     out = {}
     for attribute in ALIAS_KEYS:
         shipped = aliases(attribute).get("tuned")

@@ -16,7 +16,7 @@ from vadlab.errors import InputError, show
 from vadlab.experiments.cohort import COHORT_RULES
 from vadlab.experiments.guard import DEFAULT_CALL_BUDGET_S, check_budget
 from vadlab.io import read_toml, write_text
-from vadlab.model.parameters import (DEFAULT_PRESET, PRESET_ALIASES, ParameterSet,
+from vadlab.model.parameters import (DEFAULT_PRESET, ParameterSet, canonical_preset,
                                      nominal_patient)
 from vadlab.preload import PRELOAD_SOURCES
 from vadlab.pumps import PUMPS
@@ -253,7 +253,7 @@ class StudyConfig:
     def controller_preset(self, controller: str) -> str:
         """Controller name to run for ``controller`` (``pid`` follows ``pid_gains``,
         ``mfac`` ``mfac_values``; ``tuned`` picks the entry tuned on :attr:`preset`)."""
-        preset = PRESET_ALIASES.get(self.preset, self.preset)
+        preset = canonical_preset(self.preset)
         if controller == "pid":
             return tuned_alias("pid_gains", self.pid_gains, preset)
         if controller == "mfac":
